@@ -1,0 +1,182 @@
+"""The exoskeleton's equations, written once, symbolically (CasADi).
+
+This module is the single home of equation (1) of the paper with the conventions of MODEL.md:
+kinematics (§1, §3), rigid-body dynamics linear in β (Property 3, §5), cylinder geometry and the
+valve/chamber hydraulics (§4). Everything numeric — :class:`~hydroexo_control.model.ExoModel`, the
+plant integrator, the ARC controller's exact partial derivatives — is compiled from these
+expressions, so the plant and the controllers' design model cannot drift apart.
+
+All functions take CasADi symbols (``SX``/``MX``) or numbers and the frozen
+:class:`~hydroexo_control.model.ExoParams`; angles in rad, lengths in m, SI throughout.
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from .params import ExoParams
+
+__all__ = [
+    "link_angles", "contact_pose", "mass_matrix", "potential_energy", "gravity", "coriolis_matrix",
+    "inverse_dynamics", "cylinder_length", "cylinder_displacement", "moment_arm", "chamber_volumes",
+    "valve_flows", "pressure_rates", "actuator_torque", "interaction_force", "forward_dynamics",
+    "load_flow_terms",
+]
+
+# Joint rates -> absolute link rates: phi_dot = T q_dot (MODEL.md §1).
+_T = ca.DM([[1, 0, 0], [1, 1, 0], [1, 1, 1]])
+
+
+def link_angles(q):
+    """Absolute link angles φ1 = q1 + π, φ2 = φ1 + q2, φ3 = φ2 + q3 [rad] (MODEL.md §1)."""
+    phi1 = q[0] + ca.pi
+    phi2 = phi1 + q[1]
+    phi3 = phi2 + q[2]
+    return phi1, phi2, phi3
+
+
+def contact_pose(p: ExoParams, q):
+    """x_e = [p_x, p_y, φ3] of the back-plate contact (m, m, rad), MODEL.md §3."""
+    phi1, phi2, phi3 = link_angles(q)
+    px = p.L_s * ca.cos(phi1) + p.L_t * ca.cos(phi2) + p.L_c * ca.cos(phi3)
+    py = p.L_s * ca.sin(phi1) + p.L_t * ca.sin(phi2) + p.L_c * ca.sin(phi3)
+    return ca.vertcat(px, py, phi3)
+
+
+def mass_matrix(p: ExoParams, q, beta):
+    """M_sp3(q) (3×3) [kg m^2], linear in β = [ZZ1, ZZ2, ZZ3, MY3, MX1, MX2, MX3].
+
+    In absolute angles the kinetic energy is ½ φ̇ᵀ M_abs φ̇ with M_abs,ii = ZZ_i and couplings
+    L_s MX2 cos(φ2−φ1), L_s (MX3 cos(φ3−φ1) − MY3 sin(φ3−φ1)), L_t (MX3 cos(φ3−φ2) − MY3 sin(φ3−φ2));
+    in joint coordinates M = Tᵀ M_abs T.
+    """
+    zz1, zz2, zz3, my3, mx1, mx2, mx3 = (beta[i] for i in range(7))
+    del mx1  # MX1 enters gravity only
+    phi1, phi2, phi3 = link_angles(q)
+    m12 = p.L_s * mx2 * ca.cos(phi2 - phi1)
+    m13 = p.L_s * (mx3 * ca.cos(phi3 - phi1) - my3 * ca.sin(phi3 - phi1))
+    m23 = p.L_t * (mx3 * ca.cos(phi3 - phi2) - my3 * ca.sin(phi3 - phi2))
+    m_abs = ca.vertcat(ca.horzcat(zz1, m12, m13), ca.horzcat(m12, zz2, m23), ca.horzcat(m13, m23, zz3))
+    return _T.T @ m_abs @ _T
+
+
+def potential_energy(p: ExoParams, q, beta):
+    """Gravitational potential energy [J] (zero datum at the ankle height)."""
+    _, _, _, my3, mx1, mx2, mx3 = (beta[i] for i in range(7))
+    phi1, phi2, phi3 = link_angles(q)
+    return p.g * (mx1 * ca.sin(phi1) + mx2 * ca.sin(phi2) + mx3 * ca.sin(phi3) + my3 * ca.cos(phi3))
+
+
+def gravity(p: ExoParams, q, beta):
+    """G_sp3(q) = ∂V/∂q (3,) [N m]; ``q`` must be a symbol."""
+    return ca.gradient(potential_energy(p, q, beta), q)
+
+
+def coriolis_matrix(p: ExoParams, q, qd, beta):
+    """C_sp3(q, q̇) (3×3) from the Christoffel symbols of M, so that Ṁ − 2C is skew (Property 2)."""
+    M = mass_matrix(p, q, beta)
+    dM = [ca.jacobian(M[:, j], q) for j in range(3)]  # dM[j][i, k] = ∂M_ij/∂q_k
+    rows = []
+    for i in range(3):
+        row = []
+        for j in range(3):
+            c = 0
+            for k in range(3):
+                c += 0.5 * (dM[j][i, k] + dM[k][i, j] - dM[k][j, i]) * qd[k]
+            row.append(c)
+        rows.append(ca.horzcat(*row))
+    return ca.vertcat(*rows)
+
+
+def inverse_dynamics(p: ExoParams, q, qd, qd_r, qdd_r, beta):
+    """M(q) q̈_r + C(q, q̇) q̇_r + G(q) (3,) [N m], the left side of (3)."""
+    return mass_matrix(p, q, beta) @ qdd_r + coriolis_matrix(p, q, qd, beta) @ qd_r + gravity(p, q, beta)
+
+
+# ---------------------------------------------------------------------------------- hydraulics
+def cylinder_length(p: ExoParams, q):
+    """ℓ_i(q_i) = sqrt(a² + b² + 2ab sin(q_i − q_i*)) (3,) [m], MODEL.md §4."""
+    a, b = ca.DM(p.mount_a), ca.DM(p.mount_b)
+    return ca.sqrt(a**2 + b**2 + 2 * a * b * ca.sin(q - ca.DM(p.q_star)))
+
+
+def cylinder_displacement(p: ExoParams, q):
+    """x_L = ℓ(q) − ℓ(0) (3,) [m]."""
+    return cylinder_length(p, q) - cylinder_length(p, ca.DM.zeros(3))
+
+
+def moment_arm(p: ExoParams, q):
+    """h_i = ∂x_Li/∂q_i = a b cos(q_i − q_i*) / ℓ_i(q_i) (3,) [m/rad], the diagonal of h in (6)."""
+    a, b = ca.DM(p.mount_a), ca.DM(p.mount_b)
+    return a * b * ca.cos(q - ca.DM(p.q_star)) / cylinder_length(p, q)
+
+
+def chamber_volumes(p: ExoParams, q):
+    """V1 = V_h1 + A1 x_L, V2 = V_h2 − A2 x_L (each (3,)) [m^3], below (1)."""
+    xL = cylinder_displacement(p, q)
+    return ca.DM(p.Vh1) + ca.DM(p.A1) * xL, ca.DM(p.Vh2) - ca.DM(p.A2) * xL
+
+
+def _sqrt_drops(p: ExoParams, u, p1, p2):
+    """sqrt(|ΔP1|), sqrt(|ΔP2|) with the sign switch of (1) on the spool direction."""
+    positive = u >= 0
+    dp1 = ca.if_else(positive, p.Ps - p1, p1 - p.Pr)
+    dp2 = ca.if_else(positive, p2 - p.Pr, p.Ps - p2)
+    return ca.sqrt(ca.fabs(dp1)), ca.sqrt(ca.fabs(dp2))
+
+
+def valve_flows(p: ExoParams, u, p1, p2):
+    """Q1 = k_q1 u sqrt|ΔP1| (into chamber 1), Q2 = k_q2 u sqrt|ΔP2| (out of chamber 2) [m^3/s], (1).
+
+    ``u`` is the spool position, equal to the valve input in V (valve dynamics neglected).
+    """
+    s1, s2 = _sqrt_drops(p, u, p1, p2)
+    return ca.DM(p.kq1) * u * s1, ca.DM(p.kq2) * u * s2
+
+
+def pressure_rates(p: ExoParams, q, qd, p1, p2, u, d31=0, d32=0):
+    """Ṗ1, Ṗ2 (each (3,)) [Pa/s] of (1), with the lumped flow disturbances D̃31, D̃32 [m^3/s]."""
+    h = moment_arm(p, q)
+    V1, V2 = chamber_volumes(p, q)
+    Q1, Q2 = valve_flows(p, u, p1, p2)
+    A1, A2 = ca.DM(p.A1), ca.DM(p.A2)
+    p1_dot = p.beta_e / V1 * (-A1 * h * qd + Q1 + d31)
+    p2_dot = p.beta_e / V2 * (A2 * h * qd - Q2 + d32)
+    return p1_dot, p2_dot
+
+
+def actuator_torque(p: ExoParams, q, p1, p2):
+    """τ_i = (P1i A1i − P2i A2i) ∂x_Li/∂q_i (3,) [N m], (1)."""
+    return (ca.DM(p.A1) * p1 - ca.DM(p.A2) * p2) * moment_arm(p, q)
+
+
+def load_flow_terms(p: ExoParams, q, u_sign_positive, p1, p2):
+    """Terms of (6): the diagonals of q_v [m^2/rad] and of K_q [m^2/(s V)], both (3,).
+
+    q_v,i = (A1i²/V1i + A2i²/V2i) h_i,
+    K_q,i = k_q1i A1i/V1i sqrt|ΔP1i| + k_q2i A2i/V2i sqrt|ΔP2i|, so that Q_L = K_q u and
+    Ṗ_L = β_e (Q_L − q_v q̇) for the load force P_L = A1 P1 − A2 P2 [N].
+    ``u_sign_positive`` selects the branch of ΔP (it is the sign of the intended u).
+    """
+    h = moment_arm(p, q)
+    V1, V2 = chamber_volumes(p, q)
+    A1, A2 = ca.DM(p.A1), ca.DM(p.A2)
+    s1, s2 = _sqrt_drops(p, ca.if_else(u_sign_positive, 1, -1), p1, p2)
+    qv = (A1**2 / V1 + A2**2 / V2) * h
+    Kq = ca.DM(p.kq1) * A1 / V1 * s1 + ca.DM(p.kq2) * A2 / V2 * s2
+    return qv, Kq
+
+
+def interaction_force(p: ExoParams, x_h, x_e, d1=0):
+    """F_hm = K (x_h − x_e) + D̃1 (3,) [N, N, N m], the first equation of (1)."""
+    return ca.DM(p.K) * (x_h - x_e) + d1
+
+
+def forward_dynamics(p: ExoParams, q, qd, p1, p2, f_hm, beta, d2=0):
+    """q̈ (3,) [rad/s^2] from the third equation of (1), joint damping B included:
+
+    M q̈ = τ_act + Jᵀ F_hm − C q̇ − G − B q̇ − D̃2.  ``q`` must be a symbol (J, G are derivatives).
+    """
+    J = ca.jacobian(contact_pose(p, q), q)
+    rhs = (actuator_torque(p, q, p1, p2) + J.T @ f_hm - coriolis_matrix(p, q, qd, beta) @ qd
+           - gravity(p, q, beta) - ca.DM(p.B) * qd - d2)
+    return ca.solve(mass_matrix(p, q, beta), rhs)

@@ -1,0 +1,239 @@
+"""ExoModel: the numeric face of the exoskeleton's equations (SI units, numpy in and out).
+
+The expressions are those of :mod:`hydroexo_control.model.equations`, compiled once per geometry
+into CasADi functions; β is always an input, so the same compiled model serves the plant (true β)
+and the controllers' design model (estimated β̂).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from . import equations as eq
+from .params import ExoParams
+
+__all__ = ["ExoModel", "WorkspaceError", "compiled"]
+
+
+class WorkspaceError(ValueError):
+    """A pose or posture lies outside the reachable set / the knee-flexed branch."""
+
+
+def _geometry_key(p: ExoParams) -> tuple:
+    """Everything but the inertial numbers that enter only through β (those are function inputs)."""
+    fields = dataclasses.asdict(dataclasses.replace(p, load_mass=0.0, load_at=0.0))
+    return tuple((k, tuple(v.tolist()) if isinstance(v, np.ndarray) else v) for k, v in sorted(fields.items()))
+
+
+class _Compiled:
+    """CasADi functions of one geometry; β enters as an argument."""
+
+    def __init__(self, p: ExoParams):
+        S = ca.SX.sym
+        q, qd, qdr, qddr = S("q", 3), S("qd", 3), S("qd_r", 3), S("qdd_r", 3)
+        beta, p1, p2, u, f = S("beta", 7), S("p1", 3), S("p2", 3), S("u", 3), S("f_hm", 3)
+        xe = eq.contact_pose(p, q)
+        tau_id = eq.inverse_dynamics(p, q, qd, qdr, qddr, beta)
+        Y = ca.jacobian(tau_id, beta)
+        f0 = ca.substitute(tau_id, beta, ca.DM.zeros(7))
+        V1, V2 = eq.chamber_volumes(p, q)
+        Q1, Q2 = eq.valve_flows(p, u, p1, p2)
+        p1d, p2d = eq.pressure_rates(p, q, qd, p1, p2, u)
+        F = ca.Function
+        self.pose = F("contact_pose", [q], [xe, ca.jacobian(xe, q)])
+        self.pose_only = F("contact_pose_only", [q], [xe])
+        self.M = F("mass_matrix", [q, beta], [eq.mass_matrix(p, q, beta)])
+        self.C = F("coriolis_matrix", [q, qd, beta], [eq.coriolis_matrix(p, q, qd, beta)])
+        self.G = F("gravity", [q, beta], [eq.gravity(p, q, beta)])
+        self.V = F("potential_energy", [q, beta], [eq.potential_energy(p, q, beta)])
+        self.reg = F("regressor", [q, qd, qdr, qddr], [ca.simplify(f0), Y])
+        self.cyl = F("cylinder", [q], [eq.cylinder_displacement(p, q), eq.moment_arm(p, q), V1, V2])
+        self.flows = F("valve_flows", [u, p1, p2], [Q1, Q2])
+        self.prates = F("pressure_rates", [q, qd, p1, p2, u], [p1d, p2d])
+        self.tau = F("actuator_torque", [q, p1, p2], [eq.actuator_torque(p, q, p1, p2)])
+        self.fd = F("forward_dynamics", [q, qd, p1, p2, f, beta], [eq.forward_dynamics(p, q, qd, p1, p2, f, beta)])
+
+
+@lru_cache(maxsize=16)
+def _compiled_for(key: tuple) -> _Compiled:
+    return _Compiled(ExoParams(**dict(key) | {k: np.array(v) for k, v in key if isinstance(v, tuple)}))
+
+
+def compiled(p: ExoParams) -> _Compiled:
+    """The compiled CasADi functions for the geometry of ``p`` (cached)."""
+    return _compiled_for(_geometry_key(p))
+
+
+def _v(x) -> np.ndarray:
+    return np.asarray(x.full()).ravel() if isinstance(x, ca.DM) else np.asarray(x, dtype=float).ravel()
+
+
+def _m(x) -> np.ndarray:
+    return np.asarray(x.full())
+
+
+def _vec3(name: str, x) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.shape != (3,):
+        raise ValueError(f"{name} must have shape (3,), got {a.shape}")
+    return a
+
+
+class ExoModel:
+    """The 3-DOF hydraulic leg exoskeleton of eq. (1): kinematics, dynamics, regressor, hydraulics.
+
+    Immutable: :attr:`params` is a frozen :class:`ExoParams`; nothing here keeps state between
+    calls. Joint order is ankle, knee, hip; q in rad, pressures absolute in Pa, u in V.
+    """
+
+    def __init__(self, params: ExoParams):
+        self.params = params
+        self._f = compiled(params)
+        self._beta = params.beta
+        self._beta.setflags(write=False)
+
+    # ---------------------------------------------------------------- construction
+    @classmethod
+    def default(cls) -> "ExoModel":
+        """The project's exoskeleton (``config/exoskeleton.yaml``)."""
+        return cls(ExoParams.default())
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> "ExoModel":
+        """Load a validated model file; errors name the file, the key and the rule."""
+        return cls(ExoParams.from_yaml(path))
+
+    def with_shank_load(self, mass_kg: float, at_m: float) -> "ExoModel":
+        """The same machine carrying a point load on the shank (changes β1 and β5 only)."""
+        return ExoModel(self.params.with_shank_load(mass_kg, at_m))
+
+    def __repr__(self) -> str:
+        return f"ExoModel(load={self.params.load_mass:g} kg at {self.params.load_at:g} m)"
+
+    # ---------------------------------------------------------------- parameters
+    @property
+    def beta(self) -> np.ndarray:
+        """β (7,): [ZZ1, ZZ2, ZZ3 (kg m^2), MY3, MX1, MX2, MX3 (kg m)], MODEL.md §5."""
+        return self._beta
+
+    # ---------------------------------------------------------------- kinematics
+    def contact_pose(self, q) -> np.ndarray:
+        """x_e(q) = [p_x (m), p_y (m), φ3 (rad)] of the back-plate contact, MODEL.md §3."""
+        return _v(self._f.pose(_vec3("q", q))[0])
+
+    def contact_poses(self, Q) -> np.ndarray:
+        """x_e for many postures at once: ``Q`` (3, n) -> (3, n) (one compiled call)."""
+        Q = np.asarray(Q, dtype=float)
+        if Q.ndim != 2 or Q.shape[0] != 3:
+            raise ValueError(f"Q must have shape (3, n), got {Q.shape}")
+        return _m(self._f.pose_only.map(Q.shape[1])(Q))
+
+    def contact_jacobian(self, q) -> np.ndarray:
+        """J(q) = ∂x_e/∂q (3×3)."""
+        return _m(self._f.pose(_vec3("q", q))[1])
+
+    def invkine(self, x_e) -> np.ndarray:
+        """q = invkine(x_e) (3,) in closed form on the knee-flexed branch q2 > 0.
+
+        Raises :class:`WorkspaceError` if the hip point implied by ``x_e`` is out of reach or
+        ``x_e`` is not finite — never returns NaN.
+        """
+        x_e = _vec3("x_e", x_e)
+        if not np.all(np.isfinite(x_e)):
+            raise WorkspaceError(f"invkine: x_e must be finite, got {x_e.tolist()}")
+        p = self.params
+        px, py, phi3 = x_e
+        hx, hy = px - p.L_c * math.cos(phi3), py - p.L_c * math.sin(phi3)
+        r2 = hx * hx + hy * hy
+        c2 = (r2 - p.L_s**2 - p.L_t**2) / (2 * p.L_s * p.L_t)
+        if not (-1.0 < c2 < 1.0):
+            r, lo, hi = math.sqrt(r2), abs(p.L_s - p.L_t), p.L_s + p.L_t
+            raise WorkspaceError(
+                f"invkine: hip at distance {r:.4f} m from the ankle is outside the reachable "
+                f"ring ({lo:.4f}, {hi:.4f}) m with the knee flexed (x_e = {x_e.tolist()})")
+        q2 = math.acos(c2)  # knee-flexed branch, q2 in (0, π)
+        phi1 = math.atan2(hy, hx) - math.atan2(p.L_t * math.sin(q2), p.L_s + p.L_t * c2)
+        q1 = (phi1 - math.pi + math.pi) % (2 * math.pi) - math.pi  # q1 = φ1 − π, wrapped to [−π, π)
+        q3 = (phi3 - (phi1 + q2) + math.pi) % (2 * math.pi) - math.pi
+        return np.array([q1, q2, q3])
+
+    # ---------------------------------------------------------------- rigid-body dynamics
+    def mass_matrix(self, q, beta=None) -> np.ndarray:
+        """M_sp3(q) (3×3) [kg m^2]; ``beta`` defaults to the model's own."""
+        return _m(self._f.M(_vec3("q", q), self._beta if beta is None else beta))
+
+    def coriolis_matrix(self, q, qd, beta=None) -> np.ndarray:
+        """C_sp3(q, q̇) (3×3) [kg m^2/s] (Christoffel form: Ṁ − 2C skew-symmetric)."""
+        return _m(self._f.C(_vec3("q", q), _vec3("qd", qd), self._beta if beta is None else beta))
+
+    def gravity(self, q, beta=None) -> np.ndarray:
+        """G_sp3(q) (3,) [N m], the gradient of the potential energy."""
+        return _v(self._f.G(_vec3("q", q), self._beta if beta is None else beta))
+
+    def potential_energy(self, q, beta=None) -> float:
+        """Gravitational potential energy [J], datum at the ankle."""
+        return float(self._f.V(_vec3("q", q), self._beta if beta is None else beta))
+
+    def regressor(self, q, qd, qd_r, qdd_r):
+        """(f0 (3,), Y (3×7)) with M q̈_r + C(q, q̇) q̇_r + G = f0 + Y β, eq. (3).
+
+        f0 is identically zero here: every inertial quantity is in β, the lengths are known.
+        """
+        f0, Y = self._f.reg(_vec3("q", q), _vec3("qd", qd), _vec3("qd_r", qd_r), _vec3("qdd_r", qdd_r))
+        return _v(f0), _m(Y)
+
+    # ---------------------------------------------------------------- hydraulics
+    def cylinder_displacement(self, q) -> np.ndarray:
+        """x_L(q) = ℓ(q) − ℓ(0) (3,) [m], MODEL.md §4."""
+        return _v(self._f.cyl(_vec3("q", q))[0])
+
+    def moment_arm(self, q) -> np.ndarray:
+        """h = ∂x_L/∂q (3,) [m/rad], the diagonal of h in (6)."""
+        return _v(self._f.cyl(_vec3("q", q))[1])
+
+    def chamber_volumes(self, q):
+        """(V1, V2), each (3,) [m^3]."""
+        out = self._f.cyl(_vec3("q", q))
+        return _v(out[2]), _v(out[3])
+
+    def cylinder_state(self, q):
+        """(x_L, h, V1, V2), each (3,), in one call (see the single-quantity methods for units)."""
+        return tuple(_v(o) for o in self._f.cyl(_vec3("q", q)))
+
+    def valve_flows(self, u, p1, p2):
+        """(Q1, Q2), each (3,) [m^3/s], the flow law of (1) with its sign switch on u."""
+        Q1, Q2 = self._f.flows(_vec3("u", u), _vec3("p1", p1), _vec3("p2", p2))
+        return _v(Q1), _v(Q2)
+
+    def pressure_rates(self, q, qd, p1, p2, u):
+        """(Ṗ1, Ṗ2), each (3,) [Pa/s], eq. (1) without disturbances."""
+        a, b = self._f.prates(_vec3("q", q), _vec3("qd", qd), _vec3("p1", p1), _vec3("p2", p2), _vec3("u", u))
+        return _v(a), _v(b)
+
+    def actuator_torque(self, q, p1, p2) -> np.ndarray:
+        """τ_act (3,) [N m] = (P1 A1 − P2 A2) ∂x_L/∂q."""
+        return _v(self._f.tau(_vec3("q", q), _vec3("p1", p1), _vec3("p2", p2)))
+
+    def load_force(self, p1, p2) -> np.ndarray:
+        """P_L = A1 P1 − A2 P2 (3,) [N], below (6)."""
+        return self.params.A1 * _vec3("p1", p1) - self.params.A2 * _vec3("p2", p2)
+
+    def interaction_force(self, x_h, x_e) -> np.ndarray:
+        """F_hm = K (x_h − x_e) (3,) [N, N, N m] (the first equation of (1), D̃1 = 0)."""
+        return self.params.K * (_vec3("x_h", x_h) - _vec3("x_e", x_e))
+
+    def forward_dynamics(self, q, qd, p1, p2, f_hm) -> np.ndarray:
+        """q̈ (3,) [rad/s^2] of the third equation of (1), joint damping included."""
+        return _v(self._f.fd(_vec3("q", q), _vec3("qd", qd), _vec3("p1", p1), _vec3("p2", p2),
+                             _vec3("f_hm", f_hm), self._beta))
+
+    # ---------------------------------------------------------------- convenience
+    def static_chamber1_pressure(self, q, p2) -> np.ndarray:
+        """P1 that balances gravity at rest with chamber-2 pressure ``p2``: τ_act(q, P1, P2) = G(q) [Pa]."""
+        h = self.moment_arm(q)
+        return (self.gravity(q) / h + self.params.A2 * _vec3("p2", p2)) / self.params.A1

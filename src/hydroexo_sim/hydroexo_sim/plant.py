@@ -1,0 +1,256 @@
+"""The plant: eq. (1) of the paper integrated over each control period with the valve command held.
+
+State x = [q (rad), q̇ (rad/s), P1 (Pa), P2 (Pa)] (12,). The human motion x_h(t) and the lumped
+disturbances D̃1 (N, N, N m), D̃2 (N m), D̃31, D̃32 (m^3/s) are functions of time. The step is a
+fixed-step classical Runge–Kutta (RK4) of ``substeps`` steps per control period, compiled into one
+CasADi function from :mod:`hydroexo_control.model.equations` (the same expressions the
+controllers' design model uses).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from hydroexo_control.interfaces import Measurements
+from hydroexo_control.model import ExoModel
+from hydroexo_control.model import equations as eq
+from hydroexo_control.signals import Disturbance
+
+__all__ = ["HydraulicExoPlant", "PlantDisturbances", "PlantFault", "MeasurementNoise", "PlantTruth", "with_substeps"]
+
+
+class PlantFault(RuntimeError):
+    """The plant reached a non-physical state; it refuses to go on.
+
+    Attributes: ``cause`` (short text), ``t`` [s], ``state`` (dict of q, qd, p1, p2 as lists).
+    """
+
+    def __init__(self, cause: str, t: float, state: dict):
+        self.cause, self.t, self.state = cause, t, state
+        pretty = ", ".join(f"{k}={np.array2string(np.asarray(v), precision=5)}" for k, v in state.items())
+        super().__init__(f"plant fault at t = {t:.4f} s: {cause} ({pretty})")
+
+
+@dataclass(frozen=True)
+class PlantDisturbances:
+    """The lumped disturbances of (1); all zero by default."""
+
+    d1: Disturbance = Disturbance()   # interaction force [N, N, N m]
+    d2: Disturbance = Disturbance()   # joint torque [N m]
+    d31: Disturbance = Disturbance()  # chamber-1 flow [m^3/s]
+    d32: Disturbance = Disturbance()  # chamber-2 flow [m^3/s]
+
+    def sample(self, t: float) -> np.ndarray:
+        """(12,) = [D̃1, D̃2, D̃31, D̃32] at time t."""
+        return np.concatenate([self.d1(t), self.d2(t), self.d31(t), self.d32(t)])
+
+
+@dataclass(frozen=True)
+class MeasurementNoise:
+    """Zero-mean Gaussian measurement noise (standard deviations; zero = noise-free, the default)."""
+
+    q_rad: float = 0.0
+    qd_rad_per_s: float = 0.0
+    pressure_Pa: float = 0.0
+    force_N: float = 0.0
+    torque_N_m: float = 0.0
+    seed: int = 0
+
+    @property
+    def is_zero(self) -> bool:
+        return not (self.q_rad or self.qd_rad_per_s or self.pressure_Pa or self.force_N or self.torque_N_m)
+
+
+@dataclass(frozen=True)
+class PlantTruth:
+    """Ground truth that no controller may use: the human pose and the exoskeleton contact pose."""
+
+    t: float
+    x_h: np.ndarray
+    x_e: np.ndarray
+
+
+def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function:
+    """x_next = step(x, u, W): ``substeps`` RK4 steps of length dt/substeps.
+
+    W (15 × (2·substeps + 1)) holds [x_h (3); D̃ (12)] sampled at t, t + h/2, t + h, ... .
+    """
+    p, beta = model.params, ca.DM(model.beta)
+    x, u, w = ca.SX.sym("x", 12), ca.SX.sym("u", 3), ca.SX.sym("w", 15)
+    q, qd, p1, p2 = x[0:3], x[3:6], x[6:9], x[9:12]
+    x_h, d1, d2, d31, d32 = w[0:3], w[3:6], w[6:9], w[9:12], w[12:15]
+    f_hm = eq.interaction_force(p, x_h, eq.contact_pose(p, q), d1)
+    qdd = eq.forward_dynamics(p, q, qd, p1, p2, f_hm, beta, d2)
+    p1d, p2d = eq.pressure_rates(p, q, qd, p1, p2, u, d31, d32)
+    rhs = ca.Function("rhs", [x, u, w], [ca.vertcat(qd, qdd, p1d, p2d)])
+
+    X, U = ca.MX.sym("x", 12), ca.MX.sym("u", 3)
+    W = ca.MX.sym("W", 15, 2 * substeps + 1)
+    h = dt / substeps
+    xk = X
+    for k in range(substeps):
+        w0, wm, w1 = W[:, 2 * k], W[:, 2 * k + 1], W[:, 2 * k + 2]
+        k1 = rhs(xk, U, w0)
+        k2 = rhs(xk + h / 2 * k1, U, wm)
+        k3 = rhs(xk + h / 2 * k2, U, wm)
+        k4 = rhs(xk + h * k3, U, w1)
+        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("plant_step", [X, U, W], [xk])
+
+
+class HydraulicExoPlant:
+    """Simulated 3-DOF hydraulic leg exoskeleton (the machine of eq. (1), MODEL.md §1–§4, §7).
+
+    Parameters
+    ----------
+    model : ExoModel
+        The *true* machine (e.g. ``ExoModel.default().with_shank_load(2.72, 0.2828)`` for Set4).
+    human : callable t -> (3,)
+        Human back-plate pose x_h(t) [m, m, rad]; if it also has ``sample(times) -> (3, n)``
+        (e.g. :class:`~hydroexo_control.signals.HumanMotion`) that is used, one call per step.
+    control_period : float
+        Period over which each valve command is held [s] (t_s = 0.001 in the paper).
+    substeps : int
+        RK4 steps per control period.
+    disturbances, noise :
+        Lumped disturbances of (1) and measurement noise; zero by default.
+    """
+
+    def __init__(self, model: ExoModel, human, control_period: float = 1e-3, substeps: int = 4,
+                 disturbances: PlantDisturbances = PlantDisturbances(), noise: MeasurementNoise = MeasurementNoise()):
+        if not (control_period > 0 and math.isfinite(control_period)):
+            raise ValueError(f"control_period must be > 0 s, got {control_period!r}")
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        self.model, self.human = model, human
+        self.dt, self.substeps = float(control_period), int(substeps)
+        self.disturbances, self.noise = disturbances, noise
+        self._quiet = all(d.is_zero for d in (disturbances.d1, disturbances.d2, disturbances.d31, disturbances.d32))
+        self._step = _rk4_step_function(model, self.substeps, self.dt).expand()
+        self._offsets = np.arange(2 * self.substeps + 1) * (self.dt / (2 * self.substeps))
+        self._rng = np.random.default_rng(noise.seed)
+        self._x = np.full(12, np.nan)
+        self._k = 0
+        self._t0 = 0.0
+        self._u = np.zeros(3)
+        self.fault: PlantFault | None = None
+
+    # ------------------------------------------------------------------ state
+    @property
+    def t(self) -> float:
+        """Simulated time [s] (integer step count × period, no drift)."""
+        return self._t0 + self._k * self.dt
+
+    @property
+    def state(self) -> dict:
+        x = self._x
+        return {"q": x[0:3].copy(), "qd": x[3:6].copy(), "p1": x[6:9].copy(), "p2": x[9:12].copy()}
+
+    @property
+    def last_command(self) -> np.ndarray:
+        """The valve command applied over the last period, after saturation [V]."""
+        return self._u.copy()
+
+    def reset(self, q0, t0: float = 0.0, p2_fraction: float = 0.4, qd0=None) -> None:
+        """Start at rest in the static balance of MODEL.md §7: P2 = p2_fraction·P_s, τ_act(P1) = G(q0)."""
+        q0 = np.asarray(q0, dtype=float)
+        p = self.model.params
+        p2 = np.full(3, p2_fraction * p.Ps)
+        p1 = self.model.static_chamber1_pressure(q0, p2)
+        qd = np.zeros(3) if qd0 is None else np.asarray(qd0, dtype=float)
+        self._x = np.concatenate([q0, qd, p1, p2])
+        self._t0, self._k, self._u, self.fault = float(t0), 0, np.zeros(3), None
+        self._rng = np.random.default_rng(self.noise.seed)
+        self._check()
+
+    def set_state(self, t: float, q, qd, p1, p2) -> None:
+        """Put the plant in an arbitrary state (tests, hardware-in-the-loop replays)."""
+        self._x = np.concatenate([np.asarray(v, dtype=float) for v in (q, qd, p1, p2)])
+        self._t0, self._k, self.fault = float(t), 0, None
+        self._check()
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, u) -> None:
+        """Advance one control period with the valve command u [V] held (saturated to ±u_max).
+
+        Raises :class:`PlantFault` (and keeps it in :attr:`fault`) if the new state is non-physical.
+        """
+        if self.fault is not None:
+            raise self.fault
+        u = np.asarray(u, dtype=float)
+        if u.shape != (3,) or not np.all(np.isfinite(u)):
+            self._raise(f"valve command must be 3 finite numbers, got {u!r}")
+        lim = self.model.params.u_max
+        self._u = np.clip(u, -lim, lim)
+        t = self.t
+        times = t + self._offsets
+        W = np.zeros((15, times.size))
+        if hasattr(self.human, "sample"):
+            W[0:3] = self.human.sample(times)
+        else:
+            W[0:3] = np.stack([np.asarray(self.human(s)) for s in times], axis=1)
+        if not self._quiet:
+            for j, s in enumerate(times):
+                W[3:15, j] = self.disturbances.sample(s)
+        self._x = np.asarray(self._step(self._x, self._u, W)).ravel()
+        self._k += 1
+        self._check()
+
+    def _raise(self, cause: str) -> None:
+        self.fault = PlantFault(cause, self.t, {k: v.tolist() for k, v in self.state.items()})
+        raise self.fault
+
+    def _check(self) -> None:
+        x, p = self._x, self.model.params
+        if not np.all(np.isfinite(x)):
+            self._raise("state is not finite (divergence)")
+        q, p1, p2 = x[0:3], x[6:9], x[9:12]
+        for name, pr in (("P1", p1), ("P2", p2)):
+            bad = np.flatnonzero((pr < 0.0) | (pr > p.Ps))
+            if bad.size:
+                i = bad[0]
+                self._raise(f"{name} of joint {i} = {pr[i]:.6g} Pa is outside [0, P_s = {p.Ps:g}] Pa")
+        _, h, V1, V2 = self.model.cylinder_state(q)
+        for name, vol in (("V1", V1), ("V2", V2)):
+            bad = np.flatnonzero(vol <= 0.0)
+            if bad.size:
+                self._raise(f"chamber volume {name} of joint {bad[0]} = {vol[bad[0]]:.3g} m^3 is not positive")
+        if not (0.0 < q[1] < math.pi):
+            self._raise(f"knee angle q2 = {q[1]:.4f} rad left the knee-flexed workspace (0, π)")
+        bad = np.flatnonzero(h <= 0.0)
+        if bad.size:
+            self._raise(f"cylinder {bad[0]} passed its dead point (moment arm {h[bad[0]]:.4g} m/rad)")
+
+    # ------------------------------------------------------------------ outputs
+    def truth(self) -> PlantTruth:
+        """x_h and x_e at the current time (for monitors and metrics only)."""
+        q = self._x[0:3]
+        return PlantTruth(self.t, np.asarray(self.human(self.t)), self.model.contact_pose(q))
+
+    def interaction_wrench(self) -> np.ndarray:
+        """F_hm = K (x_h − x_e) + D̃1 at the current time (3,) [N, N, N m], noise-free."""
+        tr = self.truth()
+        return self.model.interaction_force(tr.x_h, tr.x_e) + self.disturbances.d1(self.t)
+
+    def measure(self) -> Measurements:
+        """What the exoskeleton's sensors report now (with measurement noise if configured)."""
+        x = self._x
+        q, qd, p1, p2, f = x[0:3].copy(), x[3:6].copy(), x[6:9].copy(), x[9:12].copy(), self.interaction_wrench()
+        n = self.noise
+        if not n.is_zero:
+            r = self._rng
+            q = q + n.q_rad * r.standard_normal(3)
+            qd = qd + n.qd_rad_per_s * r.standard_normal(3)
+            p1 = np.clip(p1 + n.pressure_Pa * r.standard_normal(3), 0.0, self.model.params.Ps)
+            p2 = np.clip(p2 + n.pressure_Pa * r.standard_normal(3), 0.0, self.model.params.Ps)
+            f = f + np.array([n.force_N, n.force_N, n.torque_N_m]) * r.standard_normal(3)
+        return Measurements(self.t, q, qd, p1, p2, f)
+
+
+def with_substeps(plant: HydraulicExoPlant, substeps: int) -> HydraulicExoPlant:
+    """A copy of ``plant``'s configuration with another number of RK4 substeps (convergence checks)."""
+    return HydraulicExoPlant(plant.model, plant.human, plant.dt, substeps, plant.disturbances, plant.noise)
+

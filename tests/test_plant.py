@@ -1,0 +1,126 @@
+"""The plant simulator: start state, integration accuracy, measurements, faults (MODEL.md §4, §7)."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from hydroexo_control.model import ExoModel
+from hydroexo_control.signals import Disturbance, HumanMotion, JointSinusoid
+from hydroexo_sim import HydraulicExoPlant, MeasurementNoise, PlantDisturbances, PlantFault
+
+
+@pytest.fixture(scope="module")
+def model():
+    return ExoModel.default()
+
+
+def make_plant(model, trajectory=JointSinusoid(), **kw):
+    plant = HydraulicExoPlant(model, HumanMotion(trajectory, model), **kw)
+    plant.reset(trajectory(0.0))
+    return plant
+
+
+def test_start_state_is_static_balance(model):
+    still = JointSinusoid(amplitude=(0.0, 0.0, 0.0))
+    plant = make_plant(model, still)
+    s0 = plant.state
+    np.testing.assert_allclose(s0["p2"], 0.4 * model.params.Ps)
+    np.testing.assert_allclose(model.actuator_torque(s0["q"], s0["p1"], s0["p2"]), model.gravity(s0["q"]), rtol=1e-12)
+    np.testing.assert_allclose(plant.measure().f_hm, 0.0, atol=1e-9)  # x_e(0) = x_h(0)
+    for _ in range(1000):
+        plant.step(np.zeros(3))
+    s1 = plant.state
+    np.testing.assert_allclose(s1["q"], s0["q"], atol=1e-9)
+    np.testing.assert_allclose(s1["qd"], 0.0, atol=1e-8)
+    np.testing.assert_allclose(s1["p1"], s0["p1"], rtol=1e-9)
+    assert plant.t == pytest.approx(1.0, abs=1e-12)
+
+
+def test_halving_the_step_changes_the_20s_result_negligibly(model):
+    """Valves closed, the human drives the machine through the interface for 20 s: with these
+    mounts the locked cylinders are soft (≈ 500 N m/rad at the ankle), so the legs swing by tenths
+    of a radian — a demanding stimulus. The closed-loop version is in test_experiments."""
+    traj = JointSinusoid()
+    finals = []
+    for substeps in (4, 8):
+        plant = make_plant(model, traj, substeps=substeps)
+        worst_force = 0.0
+        for _ in range(20000):
+            m = plant.measure()
+            worst_force = max(worst_force, abs(m.f_hm[0]))
+            plant.step(np.zeros(3))
+        finals.append((plant.state, worst_force))
+    (a, fa), (b, fb) = finals
+    assert fa > 10.0, "the run should load the interface (not a trivial rest)"
+    np.testing.assert_allclose(a["q"], b["q"], atol=1e-10)
+    np.testing.assert_allclose(a["qd"], b["qd"], atol=1e-9)
+    np.testing.assert_allclose(a["p1"], b["p1"], rtol=1e-10)
+    np.testing.assert_allclose(a["p2"], b["p2"], rtol=1e-10)
+
+
+def test_human_ahead_pushes_the_exoskeleton(model):
+    """With valves closed, the interface spring pulls the back plate towards the human (sign of F_hm)."""
+    plant = make_plant(model)
+    x_h = model.contact_pose(JointSinusoid()(0.0)) + np.array([0.02, 0.0, 0.0])
+    plant.human = lambda t: x_h
+    f = plant.measure().f_hm
+    np.testing.assert_allclose(f, [500.0 * 0.02, 0, 0], atol=1e-9)
+    x0 = model.contact_pose(plant.state["q"])[0]
+    for _ in range(200):
+        plant.step(np.zeros(3))
+    assert model.contact_pose(plant.state["q"])[0] > x0
+
+
+def test_disturbance_and_noise_options(model):
+    plant = make_plant(model, disturbances=PlantDisturbances(d1=Disturbance(offset=(3.0, -2.0, 0.5))))
+    np.testing.assert_allclose(plant.measure().f_hm, [3.0, -2.0, 0.5], atol=1e-9)
+    noisy = [make_plant(model, noise=MeasurementNoise(q_rad=1e-3, seed=7)).measure().q for _ in range(2)]
+    np.testing.assert_array_equal(noisy[0], noisy[1])  # seeded: reproducible
+    clean = make_plant(model).measure().q
+    assert 1e-5 < np.abs(noisy[0] - clean).max() < 1e-2
+
+
+def test_valve_command_saturates(model):
+    plant = make_plant(model)
+    plant.step(np.array([50.0, -50.0, 3.0]))
+    np.testing.assert_array_equal(plant.last_command, [10.0, -10.0, 3.0])
+
+
+@pytest.mark.parametrize("field,index,value,cause", [
+    ("p1", 0, 6.0e7, "P1 of joint 0"),
+    ("p2", 2, -1.0, "P2 of joint 2"),
+    ("q", 1, -0.1, "knee angle"),
+    ("qd", 0, math.nan, "not finite"),
+])
+def test_non_physical_state_is_a_fault(model, field, index, value, cause):
+    plant = make_plant(model)
+    s = plant.state
+    s[field][index] = value
+    with pytest.raises(PlantFault, match=cause) as err:
+        plant.set_state(1.5, **s)
+    assert err.value.t == 1.5 and "q" in err.value.state
+    with pytest.raises(PlantFault):  # latched: it does not go on silently
+        plant.step(np.zeros(3))
+
+
+def test_chamber_volume_fault(model):
+    tiny = ExoModel(dataclasses.replace(model.params, Vh2=np.array([2.0e-5, 2.0e-6, 8.4e-5])))
+    plant = HydraulicExoPlant(tiny, HumanMotion(JointSinusoid(), tiny))
+    with pytest.raises(PlantFault, match="chamber volume V2 of joint 1"):
+        plant.reset(JointSinusoid()(0.0))
+
+
+def test_pressure_leaving_range_during_run_is_reported(model):
+    """Full valve opening drives a chamber to supply pressure and beyond: the plant stops with a fault."""
+    plant = make_plant(model)
+    with pytest.raises(PlantFault) as err:
+        for _ in range(5000):
+            plant.step(np.array([10.0, 0.0, 0.0]))
+    assert err.value.cause and plant.fault is err.value
+
+
+def test_bad_command_is_a_fault(model):
+    plant = make_plant(model)
+    with pytest.raises(PlantFault, match="valve command"):
+        plant.step(np.array([np.nan, 0, 0]))
