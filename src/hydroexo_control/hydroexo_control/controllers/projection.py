@@ -1,0 +1,21 @@
+"""The discontinuous projection Proj of eq. (9), used by every adaptation law ((9), (26), (34))."""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["proj", "projected_euler_step"]
+
+
+def proj(theta: np.ndarray, rate: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Proj_i(•) of (9): zero where θ_i sits on (or beyond) a bound and • points outwards, else •."""
+    out = np.where((theta >= hi) & (rate > 0.0), 0.0, rate)
+    return np.where((theta <= lo) & (out < 0.0), 0.0, out)
+
+
+def projected_euler_step(theta: np.ndarray, rate: np.ndarray, dt: float, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """θ(t + dt) = θ + dt · Proj(rate), then clipped to [lo, hi].
+
+    The clip is the sampled-data form of the projection: an Euler step may overshoot a bound
+    between samples, and the estimate must stay in Ω_θ at every sample (the ARC assumption).
+    """
+    return np.clip(theta + dt * proj(theta, rate, lo, hi), lo, hi)
