@@ -19,15 +19,13 @@ class DesiredTrajectory:
     """ξ of (13) at one sample, per joint (each (3,)).
 
     q, qd, qdd, qddd: estimated desired position [rad], velocity [rad/s], acceleration [rad/s²],
-    jerk [rad/s³]. ``rates`` (4, 3) is ξ̇ from (13) at the same instant — the exact time derivative
-    of (q, qd, qdd, qddd) that the ARC law needs for ∂P̂_Ld/∂t.
+    jerk [rad/s³].
     """
 
     q: np.ndarray
     qd: np.ndarray
     qdd: np.ndarray
     qddd: np.ndarray
-    rates: np.ndarray
 
     @property
     def xi(self) -> np.ndarray:
@@ -36,38 +34,54 @@ class DesiredTrajectory:
 
 
 class OutputDifferentiator:
-    """Eq. (13) for three joints, discretized exactly for a zero-order-held input q_m.
+    """Eq. (13) for three joints, discretized exactly for a piecewise-linear input.
 
     ξ̇ = A ξ + b q_m with A = [[−a1, 1, 0, 0], [−a2, 0, 1, 0], [−a3, 0, 0, 1], [−a4, 0, 0, 0]],
-    b = [a1, a2, a3, a4]; ξ_{k+1} = e^{A t_s} ξ_k + A⁻¹(e^{A t_s} − I) b q_m,k (exact under ZOH).
+    b = [a1, a2, a3, a4]. Between samples q_m is extrapolated linearly from its last two samples
+    (a causal, delay-free first-order hold): q_m(t_k + τ) = q_m,k + τ (q_m,k − q_m,k−1)/t_s. The
+    transition over one period is the exact exponential of the system augmented with (q_m, q̇_m)
+    (Van Loan), so the discrete observer is (13) itself for that input.
+
+    Why not a zero-order hold: a held staircase adds a sawtooth of amplitude |q̇_m| t_s / 2 at
+    1/t_s, which the high-gain estimates of the 2nd and 3rd derivative turn into a bias that is
+    proportional to q̇_m (≈ 0.07 rad/s² in ξ3 on the paper's test motion — 20 % of the true
+    acceleration, and the dominant tracking error of C2). ``hold="zoh"`` keeps that variant for
+    comparison.
     """
 
-    def __init__(self, a, dt: float):
+    def __init__(self, a, dt: float, hold: str = "foh"):
         a = np.asarray(a, dtype=float)
         if a.shape != (4,) or np.any(a <= 0):
             raise ValueError(f"differentiator gains a1..a4 must be 4 positive numbers, got {a!r}")
-        self.a, self.dt = a, float(dt)
+        if hold not in ("foh", "zoh"):
+            raise ValueError(f"hold must be 'foh' or 'zoh', got {hold!r}")
+        self.a, self.dt, self.hold = a, float(dt), hold
         A = np.zeros((4, 4))
         A[:, 0] = -a
         A[0, 1] = A[1, 2] = A[2, 3] = 1.0
+        aug = np.zeros((6, 6))
+        aug[:4, :4], aug[:4, 4], aug[4, 5] = A, a, 1.0
+        E = expm(aug * self.dt)
         self.A, self.b = A, a.copy()
-        self.Ad = expm(A * self.dt)
-        self.Bd = np.linalg.solve(A, (self.Ad - np.eye(4)) @ self.b)
+        self.Ad, self.B0, self.B1 = E[:4, :4], E[:4, 4], E[:4, 5] if hold == "foh" else np.zeros(4)
         self.xi = np.zeros((4, 3))
+        self._q_prev = None
 
     @classmethod
-    def with_pole(cls, omega: float, dt: float) -> "OutputDifferentiator":
-        return cls(quadruple_pole_gains(omega), dt)
+    def with_pole(cls, omega: float, dt: float, hold: str = "foh") -> "OutputDifferentiator":
+        return cls(quadruple_pole_gains(omega), dt, hold)
 
     def reset(self, q_m0) -> None:
         """ξ1 = q_m(0), ξ2 = ξ3 = ξ4 = 0 (MODEL.md §7)."""
         self.xi = np.zeros((4, 3))
         self.xi[0] = np.asarray(q_m0, dtype=float)
+        self._q_prev = None
 
     def update(self, t: float, q_m) -> DesiredTrajectory:
-        """Output ξ(t_k) with its rate for the input q_m(t_k), then advance to t_{k+1}."""
+        """Output ξ(t_k), then advance to t_{k+1} with the input extrapolated from q_m(t_k)."""
         q_m = np.asarray(q_m, dtype=float)
-        rates = self.A @ self.xi + np.outer(self.b, q_m)
-        out = DesiredTrajectory(self.xi[0].copy(), self.xi[1].copy(), self.xi[2].copy(), self.xi[3].copy(), rates)
-        self.xi = self.Ad @ self.xi + np.outer(self.Bd, q_m)
+        out = DesiredTrajectory(self.xi[0].copy(), self.xi[1].copy(), self.xi[2].copy(), self.xi[3].copy())
+        slope = np.zeros(3) if self._q_prev is None else (q_m - self._q_prev) / self.dt
+        self.xi = self.Ad @ self.xi + np.outer(self.B0, q_m) + np.outer(self.B1, slope)
+        self._q_prev = q_m
         return out

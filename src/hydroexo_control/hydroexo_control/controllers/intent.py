@@ -46,7 +46,7 @@ class MotionIntentController:
         self.gamma = np.concatenate([gains.gamma_k_theta * self.kf0, gains.gamma_delta * self.kf0])
         self.lo = np.concatenate([self.kf0 * gains.k_theta_scale[0], gains.delta_min])
         self.hi = np.concatenate([self.kf0 * gains.k_theta_scale[1], gains.delta_max])
-        self.reset(np.zeros(3))
+        self.theta_f = None  # set by reset()
 
     @property
     def adaptive(self) -> bool:
@@ -68,6 +68,8 @@ class MotionIntentController:
 
     def update(self, t: float, meas: Measurements) -> IntentOutput:
         """One sample: integrate F_hm (trapezoid), compute x_m and q_m, then adapt θ̂_F."""
+        if self.theta_f is None:
+            raise RuntimeError("MotionIntentController.update() before reset(x_e0)")
         f = np.asarray(meas.f_hm, dtype=float)
         f_d = self.gains.desired_force_scale * f
         if self._f_prev is not None:

@@ -1,0 +1,215 @@
+"""C2 / C3: backstepping MIMO adaptive robust control with the adaptive robust observer.
+
+Paper III-E, eqs. (14)–(35). C3 adapts θ̂_q (34) and the observer's θ̄_q (26); C2 is the same law
+with Γ2 = Γo = 0. One CasADi kernel holds the whole per-tick computation, built from
+:mod:`hydroexo_control.model.equations` (the plant's own equations, with estimated parameters), so
+the partial derivatives ∂P̂_Ld/∂x2, ∂P̂_Ld/∂ẏ_r, ∂P̂_Ld/∂t (through ξ) and ∂P̂_Ld/∂θ̂_q in (30)–(31)
+are exact (algorithmic differentiation), not finite differences.
+
+Implementation choices where the paper is silent (all documented in the README):
+
+* The observer error e_o2 = q̇ − ẏ_r of (19)–(20) needs the joint velocity; the encoder velocity is
+  used there (MODEL.md §7 lists it among the measurements). Everywhere else the law uses ẏ_r for
+  x3, as the paper does ("replacing q̇ with its estimate ẏ_r").
+* Ṗ̂_Ld is computed from ∂P̂_Ld/∂x2·ẏ_r + ∂P̂_Ld/∂ẏ_r·ÿ_r + ∂P̂_Ld/∂t, and ∂P̂_Ld/∂t is
+  ∂P̂_Ld/∂(ξ1, ξ2, ξ3)·(ξ2, ξ3, ξ4): each ξ_{i+1} is (13)'s estimate of the derivative of ξ_i. The
+  instantaneous ξ̇ of (13) is not used: with q_m held between samples it carries the sampling
+  sawtooth (a4·(q_m − ξ1) ≈ 5e3 rad/s⁴ at 1 kHz on the test motion), which made Ṗ̂_Ld wrong by 10^5 N/s.
+  The measured F_hm enters P̂_Ld as a known signal whose rate is not measured (robust terms).
+* Robust terms: P_Ldsn = −h⁻¹k_s3 ẑ3, Q_Ldsn = −(k_s4/β_e,min) ẑ4, T_os = k_os e_o2 with
+  k = h²/(4ε), which satisfy (17), (32), (25) for uncertainties bounded by h.
+* ‖·‖ in K_3s1, K_4s1 is the Frobenius norm (an upper bound of the spectral norm); the d4 term
+  uses the columns of ∂P̂_Ld/∂θ̂_q of the adapted parameters only (the others have θ̂̇ = 0).
+* (26) is read as θ̄̇ = Proj(−Γo φ_o e_o2) (projection of the actual rate).
+* (35) divides by K_q ∝ sqrt|ΔP|: K_q is kept above a fraction of its value at |ΔP| = P_s/2.
+* Observer states and estimates are integrated with forward Euler at t_s.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..interfaces import Measurements
+from ..model import ExoModel
+from ..model import equations as eq
+from ..model.exo_model import _geometry_key
+from .differentiator import DesiredTrajectory
+from .gains import N_THETA_Q, ArcGains
+from .projection import projected_euler_step
+from .types import LowLevelOutput, saturate
+
+__all__ = ["ArcController", "nominal_theta_q", "ArcKernel"]
+
+# Layout of the packed gain vector (kernel input "gains").
+_GAIN_LAYOUT = (("k2", 3), ("k3", 3), ("k4", 3), ("ko1", 3), ("ko2", 3), ("ks3", 1), ("ks4", 1), ("kos", 1),
+                ("g3", 1), ("g4", 1), ("d4", 1), ("gamma", N_THETA_Q), ("gamma_o", N_THETA_Q),
+                ("beta_e_min", 1), ("kq_floor_fraction", 1))
+_N_GAINS = sum(n for _, n in _GAIN_LAYOUT)
+_OUTPUTS = ("u", "Q_Ld", "P_Ld", "z2", "z3", "z4", "e_o2", "y_rate", "v_rate", "theta_rate", "theta_o_rate",
+            "ydd_r", "K3s1", "K4s1", "Kq", "P_Ld_dot", "Q_Lda")
+
+
+def nominal_theta_q(model: ExoModel) -> np.ndarray:
+    """θ_q of the nominal model: [β (7), B (3), Δ3n = 0 (3), β_e, Δ4n = 0 (3)] (MODEL.md §5)."""
+    p = model.params
+    return np.concatenate([model.beta, p.B, np.zeros(3), [p.beta_e], np.zeros(3)])
+
+
+def pack_gains(g: ArcGains) -> np.ndarray:
+    values = {"k2": g.k2, "k3": g.k3, "k4": g.k4, "ko1": g.ko1, "ko2": g.ko2 + g.ko2s, "ks3": g.ks3, "ks4": g.ks4,
+              "kos": g.kos, "g3": g.g3, "g4": g.g4, "d4": g.d4, "gamma": g.gamma, "gamma_o": g.gamma_o,
+              "beta_e_min": g.beta_e_bounds[0], "kq_floor_fraction": g.min_valve_gain_fraction}
+    return np.concatenate([np.atleast_1d(np.asarray(values[k], dtype=float)) for k, _ in _GAIN_LAYOUT])
+
+
+class ArcKernel:
+    """The compiled per-tick computation of C2/C3 for one exoskeleton geometry.
+
+    ``kernel(q, qd, y, v, p1, p2, f_hm, xi (12), theta (17), theta_o (17), gains)``
+    returns the entries of ``_OUTPUTS``; ``p_ld(...)`` and ``p_ld_jacobians(...)`` expose P̂_Ld of
+    (16) and its exact partial derivatives for tests.
+    """
+
+    def __init__(self, model: ExoModel):
+        p = model.params
+        S = ca.SX.sym
+        q, qd, y, v = S("q", 3), S("qd", 3), S("y", 3), S("v", 3)
+        p1, p2, f = S("p1", 3), S("p2", 3), S("f_hm", 3)
+        xi = S("xi", 12)
+        th, tho, gp = S("theta", N_THETA_Q), S("theta_o", N_THETA_Q), S("gains", _N_GAINS)
+        g, i = {}, 0
+        for name, n in _GAIN_LAYOUT:
+            g[name] = gp[i:i + n] if n > 1 else gp[i]
+            i += n
+
+        # regressor Y(q, q̇, q̇_r, q̈_r) of (3), from the shared equations
+        bs, a1, a2, a3 = S("b", 7), S("a1", 3), S("a2", 3), S("a3", 3)
+        reg = ca.Function("Y", [q, a1, a2, a3], [ca.jacobian(eq.inverse_dynamics(p, q, a1, a2, a3, bs), bs)])
+
+        h = eq.moment_arm(p, q)
+        xe = eq.contact_pose(p, q)
+        J = ca.jacobian(xe, q)
+        A1, A2 = ca.DM(p.A1), ca.DM(p.A2)
+        PL = A1 * p1 - A2 * p2
+        V1, V2 = eq.chamber_volumes(p, q)
+        I3, Z = ca.DM.eye(3), ca.DM.zeros
+
+        # ---------------- adaptive robust observer, (19)–(26)
+        beta_o, B_o, D3_o = tho[0:7], tho[7:10], tho[10:13]
+        e_o1 = q - y
+        e_o2 = qd - v
+        base = (h * PL + J.T @ f - eq.coriolis_matrix(p, q, v, beta_o) @ v - eq.gravity(p, q, beta_o)
+                - B_o * v + D3_o + g["ko2"] * e_o2)
+        M_o = eq.mass_matrix(p, q, beta_o)
+        ydd_r1 = ca.solve(M_o, base)                       # (23)
+        ydd_r = ca.solve(M_o, base + g["kos"] * e_o2)      # (22), T_os = k_os e_o2
+        phi_oT = ca.horzcat(reg(q, v, v, ydd_r1), ca.diag(v), -I3, Z(3, 1), Z(3, 3))   # φ_oᵀ (3×17)
+        theta_o_rate = -g["gamma_o"] * (phi_oT.T @ e_o2)   # (26), before projection
+
+        # ---------------- step 1: desired load force P̂_Ld, (14)–(16), as a function of its arguments
+        def p_ld(q_, v_, xi_, th_):
+            xi1, xi2, xi3 = xi_[0:3], xi_[3:6], xi_[6:9]
+            h_ = eq.moment_arm(p, q_)
+            J_ = ca.jacobian(eq.contact_pose(p, q_), q_)
+            z2 = q_ - xi1
+            qd_r = xi2 - g["k2"] * z2                      # (14)
+            z3 = v_ - qd_r                                 # ẑ3 (29)
+            qdd_r = xi3 - g["k2"] * (v_ - xi2)             # estimate of q̈_r with ẏ_r for q̇
+            Y = reg(q_, v_, qd_r, qdd_r)
+            phi3T = ca.horzcat(-Y, -ca.diag(v_), I3, Z(3, 1), Z(3, 3))              # φ3ᵀ (3×17)
+            K3s1 = g["g3"] * ca.sumsqr(g["gamma"] * phi3T.T) + g["k3"]
+            P_lda = (Y @ th_[0:7] + th_[7:10] * v_ - th_[10:13] - J_.T @ f) / h_
+            P_lds = -(K3s1 * z3) / h_ - g["ks3"] * z3 / h_                          # incl. P_Ldsn
+            return P_lda + P_lds, z2, z3, phi3T, K3s1
+
+        P_Ld, z2, z3, phi3T, K3s1 = p_ld(q, v, xi, th)
+        dP_dq, dP_dv = ca.jacobian(P_Ld, q), ca.jacobian(P_Ld, v)
+        dP_dxi, dP_dth = ca.jacobian(P_Ld, xi), ca.jacobian(P_Ld, th)
+
+        # ---------------- step 2: desired flow Q_Ld, (30)–(33)
+        be_h, D4_h = th[13], th[14:17]
+        P_Ld_dot = dP_dq @ v + dP_dv @ ydd_r + dP_dxi[:, 0:9] @ xi[3:12]   # x3 -> ẏ_r; ∂/∂t via ξ2..ξ4
+        z4 = PL - P_Ld
+        qv = (A1**2 / V1 + A2**2 / V2) * h
+        Q_lda = (qv * v * be_h - D4_h - h * z3 + P_Ld_dot) / be_h     # −φ4cᵀθ̂ = q_v ẏ_r β̂_e − Δ̂4n
+        phi4T = ca.horzcat(Z(3, 13), Q_lda - qv * v, I3)              # φ4ᵀ (3×17)
+        adapted = ca.if_else(g["gamma"] > 0, 1, 0)
+        K4s1 = (g["g4"] * ca.sumsqr(g["gamma"] * phi4T.T)
+                + g["d4"] * ca.sumsqr(dP_dth @ ca.diag(adapted)) + g["k4"])
+        Q_lds = -(K4s1 * z4) / g["beta_e_min"] - g["ks4"] * z4 / g["beta_e_min"]   # incl. Q_Ldsn
+        Q_Ld = Q_lda + Q_lds
+        theta_rate = g["gamma"] * (phi3T.T @ z3 + phi4T.T @ z4)                     # (34), before Proj
+
+        # ---------------- valve inversion (35), guarded
+        _, Kq = eq.load_flow_terms(p, q, Q_Ld >= 0, p1, p2)
+        Kq_ref = (ca.DM(p.kq1) * A1 / V1 + ca.DM(p.kq2) * A2 / V2) * np.sqrt(p.Ps / 2)
+        Kq_g = ca.fmax(Kq, g["kq_floor_fraction"] * Kq_ref)
+        u = Q_Ld / Kq_g
+
+        ins = [q, qd, y, v, p1, p2, f, xi, th, tho, gp]
+        names = ["q", "qd", "y", "v", "p1", "p2", "f_hm", "xi", "theta", "theta_o", "gains"]
+        outs = dict(u=u, Q_Ld=Q_Ld, P_Ld=P_Ld, z2=z2, z3=z3, z4=z4, e_o2=e_o2, y_rate=v + g["ko1"] * e_o1,
+                    v_rate=ydd_r, theta_rate=theta_rate, theta_o_rate=theta_o_rate, ydd_r=ydd_r, K3s1=K3s1,
+                    K4s1=K4s1, Kq=Kq, P_Ld_dot=P_Ld_dot, Q_Lda=Q_lda)
+        self.kernel = ca.Function("arc_kernel", ins, [outs[k] for k in _OUTPUTS], names, list(_OUTPUTS))
+        p_ins = [q, v, xi, th, f, gp]
+        p_names = ["q", "v", "xi", "theta", "f_hm", "gains"]
+        self.p_ld = ca.Function("P_Ld", p_ins, [P_Ld], p_names, ["P_Ld"])
+        self.p_ld_jacobians = ca.Function("P_Ld_jac", p_ins, [dP_dq, dP_dv, dP_dxi, dP_dth], p_names,
+                                          ["dq", "dv", "dxi", "dtheta"])
+
+
+_KERNELS: dict = {}
+
+
+def arc_kernel(model: ExoModel) -> ArcKernel:
+    """The compiled kernel for ``model``'s geometry (cached; β etc. are inputs, not constants)."""
+    key = _geometry_key(model.params)
+    if key not in _KERNELS:
+        _KERNELS[key] = ArcKernel(model)
+    return _KERNELS[key]
+
+
+class ArcController:
+    """C3 (adaptive) or C2 (``gains.without_adaptation()``) for the three joints.
+
+    State: observer (y, ẏ_r), θ̂_q (controller), θ̄_q (observer). ``update`` uses only the
+    measurements (q, q̇ from the encoder, P1, P2, F_hm) and the desired trajectory ξ of (13).
+    """
+
+    def __init__(self, model: ExoModel, gains: ArcGains, dt: float):
+        self.model, self.gains, self.dt = model, gains, float(dt)
+        self.name = "c3" if gains.adaptive else "c2"
+        self._k = arc_kernel(model)
+        self._gains = pack_gains(gains)
+        self.theta_nominal = nominal_theta_q(model)
+        self.lo, self.hi = gains.theta_bounds(self.theta_nominal)
+        self.u_max = model.params.u_max
+        self.theta = self.theta_nominal.copy()
+        self.theta_o = self.theta_nominal.copy()
+        self.y = np.zeros(3)
+        self.v = np.zeros(3)
+        self.saturation_count = 0
+
+    def reset(self, meas: Measurements) -> None:
+        """Observer at y = q(0), ẏ_r = 0; estimates at the nominal (no-load) values (MODEL.md §7)."""
+        self.y = np.asarray(meas.q, dtype=float).copy()
+        self.v = np.zeros(3)
+        self.theta = self.theta_nominal.copy()
+        self.theta_o = self.theta_nominal.copy()
+        self.saturation_count = 0
+
+    def update(self, t: float, meas: Measurements, ref: DesiredTrajectory) -> LowLevelOutput:
+        xi = np.concatenate([ref.q, ref.qd, ref.qdd, ref.qddd])
+        out = self._k.kernel(meas.q, meas.qd, self.y, self.v, meas.p1, meas.p2, meas.f_hm, xi,
+                             self.theta, self.theta_o, self._gains)
+        o = {k: np.asarray(val).ravel() for k, val in zip(_OUTPUTS, out)}
+        u, sat = saturate(o["u"], self.u_max)
+        self.saturation_count += int(sat.any())
+        # advance the observer and the estimates to the next sample
+        self.y = self.y + self.dt * o["y_rate"]
+        self.v = self.v + self.dt * o["v_rate"]
+        if self.gains.adaptive:
+            self.theta = projected_euler_step(self.theta, o["theta_rate"], self.dt, self.lo, self.hi)
+            self.theta_o = projected_euler_step(self.theta_o, o["theta_o_rate"], self.dt, self.lo, self.hi)
+        return LowLevelOutput(t, u, o["u"], sat, o["z2"], o)

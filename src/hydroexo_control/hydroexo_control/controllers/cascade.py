@@ -1,0 +1,75 @@
+"""The cascade of Fig. 2 as objects: intent (C) -> differentiator (D) -> low level (E).
+
+The batch runner and the ROS nodes build their controllers here, so both run the same objects.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..interfaces import Measurements
+from ..model import ExoModel
+from .arc import ArcController
+from .differentiator import DesiredTrajectory, OutputDifferentiator
+from .gains import ControllerGains
+from .intent import MotionIntentController
+from .pid import PidController
+from .types import LowLevelOutput
+
+__all__ = ["HIGH_LEVELS", "LOW_LEVELS", "MotionCommand", "MotionController", "make_intent", "make_low_level"]
+
+HIGH_LEVELS = ("farc", "fdrc")
+LOW_LEVELS = ("c1", "c2", "c3")
+
+
+def make_low_level(kind: str, model: ExoModel, gains: ControllerGains):
+    """C1 (47), C2 (ARC, adaptation off) or C3 (ARC with adaptation), on the nominal ``model``."""
+    if kind == "c1":
+        return PidController(gains.c1, gains.dt, model.params.u_max)
+    if kind == "c2":
+        return ArcController(model, gains.arc.without_adaptation(), gains.dt)
+    if kind == "c3":
+        if not gains.arc.adaptive:
+            raise ValueError("c3 needs non-zero arc.adaptation rates in the gains file")
+        return ArcController(model, gains.arc, gains.dt)
+    raise ValueError(f"low-level controller must be one of {LOW_LEVELS}, got {kind!r}")
+
+
+def make_intent(kind: str, model: ExoModel, gains: ControllerGains, low_level: str) -> MotionIntentController:
+    """FARC or FDRC with the Table 1 gains for the chosen low level."""
+    if kind not in HIGH_LEVELS:
+        raise ValueError(f"high-level controller must be one of {HIGH_LEVELS}, got {kind!r}")
+    g = gains.intent_for(low_level)
+    return MotionIntentController(model, g if kind == "farc" else g.without_adaptation(), gains.dt)
+
+
+@dataclass(frozen=True)
+class MotionCommand:
+    """What the motion stage produces at one sample: the valve command and how it was made."""
+
+    t: float
+    u: np.ndarray
+    reference: DesiredTrajectory
+    low_level: LowLevelOutput
+
+
+class MotionController:
+    """The motion stage: differentiator (13) feeding a low-level controller (C1, C2 or C3).
+
+    ``update(t, meas, q_m)`` takes the motion intent q_m (or, in Set1, the test trajectory x_2d).
+    """
+
+    def __init__(self, low_level_kind: str, model: ExoModel, gains: ControllerGains):
+        self.kind = low_level_kind
+        self.differentiator = OutputDifferentiator.with_pole(gains.differentiator_pole, gains.dt)
+        self.low_level = make_low_level(low_level_kind, model, gains)
+
+    def reset(self, meas: Measurements, q_m0) -> None:
+        self.differentiator.reset(q_m0)
+        self.low_level.reset(meas)
+
+    def update(self, t: float, meas: Measurements, q_m) -> MotionCommand:
+        ref = self.differentiator.update(t, q_m)
+        out = self.low_level.update(t, meas, ref)
+        return MotionCommand(t, out.u, ref, out)
