@@ -12,7 +12,7 @@ import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import yaml
 
@@ -67,8 +67,8 @@ def load_yaml(path: str | os.PathLike) -> dict:
 class Field:
     """Declaration of one configuration key.
 
-    kind: ``"float"``, ``"int"``, ``"bool"``, ``"str"``, ``"vec"`` (list of floats of length ``size``)
-    or ``"map"`` (a nested mapping, checked by the caller).
+    kind: ``"float"``, ``"int"``, ``"bool"``, ``"str"``, ``"vec"`` (list of floats of length ``size``),
+    ``"list"`` (any list) or ``"map"`` (a nested mapping); lists and maps are checked by the caller.
     gt/ge/lt/le: bounds applied to the value (every element for ``vec``).
     choices: allowed values for ``str``.
     default: if given (not ``REQUIRED``), the key is optional.
@@ -136,6 +136,10 @@ def check_value(value: Any, f: Field, source, key: str) -> Any:
             _check_bounds(x, f, source, f"{key}[{i}]")
             out.append(x)
         return tuple(out)
+    if f.kind == "list":
+        if not isinstance(value, list):
+            raise ConfigError(source, key, f"expected a list, got {type(value).__name__} {value!r}")
+        return value
     if f.kind == "map":
         if not isinstance(value, dict):
             raise ConfigError(source, key, f"expected a mapping, got {type(value).__name__} {value!r}")
@@ -195,5 +199,3 @@ def check(condition: bool, source, key: str, reason: str) -> None:
     if not condition:
         raise ConfigError(source, key, reason)
 
-
-Validator = Callable[[dict, Any], None]

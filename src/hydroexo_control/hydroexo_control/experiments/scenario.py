@@ -1,0 +1,114 @@
+"""Scenario files (``config/scenarios/*.yaml``): what to simulate and which controller pairs to compare."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..config import ConfigError, Field, check, config_path, load_yaml, read_section
+from ..controllers.cascade import HIGH_LEVELS, LOW_LEVELS
+from ..signals import Disturbance, JointSinusoid
+
+__all__ = ["Scenario", "RunSpec", "load_scenario", "scenario_names"]
+
+_TOP = {
+    "name": Field("str", "scenario name"),
+    "description": Field("str", "one line", default=""),
+    "duration_s": Field("float", "simulated time [s]", gt=0.0, le=3600.0),
+    "reference": Field("str", "what the differentiator tracks", choices=("trajectory", "intent")),
+    "trajectory": Field("map", default={}),
+    "shank_load": Field("map", default={}),
+    "disturbances": Field("map", default={}),
+    "noise": Field("map", default={}),
+    "plant": Field("map", default={}),
+    "gain_overrides": Field("map", default={}),
+    "runs": Field("list"),
+}
+_RUN = {
+    "label": Field("str", "run label"),
+    "high_level": Field("str", "farc | fdrc | none", choices=(*HIGH_LEVELS, "none"), default="none"),
+    "low_level": Field("str", "c1 | c2 | c3", choices=LOW_LEVELS),
+    "shank_load": Field("bool", "apply the scenario's shank load to the plant", default=True),
+}
+_LOAD = {"mass_kg": Field("float", "point load on the shank [kg]", ge=0.0, lt=100.0, default=0.0),
+         "at_m": Field("float", "its distance from the ankle [m]", ge=0.0, le=1.0, default=0.2828)}
+_DIST = {"d1": Field("map", default={}), "d2": Field("map", default={}),
+         "d31": Field("map", default={}), "d32": Field("map", default={})}
+_NOISE = {"q_rad": Field("float", "std of q [rad]", ge=0.0, default=0.0),
+          "qd_rad_per_s": Field("float", "std of encoder velocity [rad/s]", ge=0.0, default=0.0),
+          "pressure_Pa": Field("float", "std of pressures [Pa]", ge=0.0, default=0.0),
+          "force_N": Field("float", "std of F_x, F_y [N]", ge=0.0, default=0.0),
+          "torque_N_m": Field("float", "std of τ_z [N m]", ge=0.0, default=0.0),
+          "seed": Field("int", "noise seed", ge=0, default=0)}
+_PLANT = {"substeps": Field("int", "RK4 steps per control period", ge=1, le=1000, default=4)}
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One controller combination of a scenario."""
+
+    label: str
+    high_level: str | None   # "farc", "fdrc" or None (Set1: the low level alone)
+    low_level: str           # "c1", "c2", "c3"
+    shank_load: bool = True
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    duration: float
+    reference: str                       # "trajectory" (Set1) or "intent" (Set2–4)
+    trajectory: JointSinusoid
+    load_mass: float
+    load_at: float
+    disturbances: dict                   # name -> Disturbance
+    noise: dict
+    substeps: int
+    gain_overrides: dict
+    runs: tuple
+    source: str = field(default="", compare=False)
+
+    def with_duration(self, duration: float) -> "Scenario":
+        from dataclasses import replace
+
+        if not duration > 0:
+            raise ValueError(f"duration must be > 0 s, got {duration!r}")
+        return replace(self, duration=float(duration))
+
+
+def scenario_names() -> list[str]:
+    """Names of the scenario files shipped in ``config/scenarios``."""
+    return sorted(p.stem for p in config_path("scenarios").glob("*.yaml"))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load ``config/scenarios/<name>.yaml`` or any scenario file; errors name file, key and rule."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = config_path("scenarios", f"{name_or_path}.yaml")
+        if not path.is_file():
+            raise ConfigError(path, "<file>", f"no such scenario; shipped ones: {', '.join(scenario_names())}")
+    src = str(path)
+    top = read_section(load_yaml(path), _TOP, src)
+    traj = JointSinusoid.from_dict(top["trajectory"], src, "trajectory.")
+    load = read_section(top["shank_load"], _LOAD, src, "shank_load.")
+    dist_raw = read_section(top["disturbances"], _DIST, src, "disturbances.")
+    dist = {k: Disturbance.from_dict(v, src, f"disturbances.{k}.") for k, v in dist_raw.items()}
+    noise = read_section(top["noise"], _NOISE, src, "noise.")
+    plant = read_section(top["plant"], _PLANT, src, "plant.")
+    runs_raw = top["runs"]
+    check(len(runs_raw) > 0, src, "runs", "at least one run is needed")
+    runs = []
+    for i, r in enumerate(runs_raw):
+        d = read_section(r, _RUN, src, f"runs[{i}].")
+        hl = None if d["high_level"] == "none" else d["high_level"]
+        if top["reference"] == "intent":
+            check(hl is not None, src, f"runs[{i}].high_level", "reference 'intent' needs farc or fdrc")
+        else:
+            check(hl is None, src, f"runs[{i}].high_level", "reference 'trajectory' runs the low level alone: use none")
+        runs.append(RunSpec(d["label"], hl, d["low_level"], d["shank_load"]))
+    labels = [r.label for r in runs]
+    check(len(set(labels)) == len(labels), src, "runs", f"labels must be unique, got {labels}")
+    return Scenario(top["name"], top["description"], top["duration_s"], top["reference"], traj,
+                    load["mass_kg"], load["at_m"], dist, noise, plant["substeps"], top["gain_overrides"],
+                    tuple(runs), src)
