@@ -22,7 +22,7 @@ import numpy as np
 from ..config import ConfigError
 from ..model import ExoModel
 from .claims import evaluate_claims
-from .runner import ProgressLine, simulate
+from .runner import ProgressLine, scenario_gains, simulate
 from .scenario import load_scenario, scenario_names
 
 __all__ = ["main", "run_scenarios"]
@@ -75,7 +75,7 @@ def _write_scenario(scenario, results, out_dir: Path, plots: bool, nominal: ExoM
     metrics = {"scenario": scenario.name, "description": scenario.description, "duration_s": scenario.duration,
                "source": scenario.source, "runs": [r.metrics for r in results]}
     loaded = nominal.with_shank_load(scenario.load_mass, scenario.load_at).beta if scenario.load_mass > 0 else None
-    metrics["claim"] = evaluate_claims(scenario.name, metrics, loaded, nominal.beta)
+    metrics["claim"] = evaluate_claims(scenario.name, results, loaded, nominal.beta)
     tmp = d / "metrics.json.tmp"
     tmp.write_text(json.dumps(metrics, indent=2, allow_nan=False, default=_json_default))
     os.replace(tmp, d / "metrics.json")  # atomic: a crash never leaves half a file
@@ -108,7 +108,9 @@ def run_scenarios(scenarios, out_dir: Path, jobs: int = 1, plots: bool = True, s
         m = _write_scenario(sc, ordered, out_dir, plots, nominal)
         c = m["claim"]
         if c["claim"]:
-            print(f"   paper: {c['claim']}\n   {'REPRODUCED' if c['reproduced'] else 'NOT reproduced'}: {c['evidence']}")
+            verdict = ("REPRODUCED (partly: only before a fault)" if c["partial"] else "REPRODUCED") \
+                if c["reproduced"] else "NOT reproduced"
+            print(f"   paper: {c['claim']}\n   {verdict}: {c['evidence']}")
         print(f"   -> {out_dir / name / 'metrics.json'}", flush=True)
         written.append(m)
 
@@ -178,6 +180,8 @@ def main(argv=None) -> int:
             scenarios = [load_scenario(args.scenario)]
         if args.duration is not None:
             scenarios = [s.with_duration(args.duration) for s in scenarios]
+        for s in scenarios:  # validate gain overrides before any run starts
+            scenario_gains(s)
     except (ConfigError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -18,71 +18,76 @@ def _norm(v) -> float:
     return float(np.linalg.norm(np.asarray(v, dtype=float)))
 
 
-def _runs(metrics: dict) -> dict:
-    return {r["label"]: r for r in metrics["runs"]}
+def _rms(x) -> list:
+    return np.sqrt(np.mean(np.asarray(x) ** 2, axis=0)).tolist()
 
 
-def _unstable(runs: dict, labels) -> str | None:
-    bad = [f"{lab}: {runs[lab].get('fault') or 'diverged'}" for lab in labels if lab in runs and not runs[lab]["stable"]]
-    missing = [lab for lab in labels if lab not in runs]
-    if missing:
-        return f"run(s) missing: {', '.join(missing)}"
-    return "; ".join(bad) or None
+def _windowed(result, t_end: float) -> dict:
+    """force, tracking and Δ̂1n − x_h RMS of one run over [0, t_end]."""
+    s = result.series
+    k = s["t"] <= t_end + 1e-9
+    out = {"force_rms": _rms(s["f"][k]), "track_rms": _rms((s["q"] - s["q_ref"])[k])}
+    if result.spec.high_level is not None:
+        out["delta_1n_error_rms"] = _rms((s["theta_f"][:, 3:6] - s["x_h"])[k])
+    return out
 
 
-def evaluate_claims(name: str, metrics: dict, loaded_beta=None, nominal_beta=None) -> dict:
-    """{"claim", "reproduced" (bool), "evidence" (text)} for scenario ``name`` (set1..set4)."""
-    runs = _runs(metrics)
-    out = {"claim": CLAIMS.get(name, ""), "reproduced": False, "evidence": ""}
-    if name == "set1":
-        labels = ("C1", "C2")
-    elif name == "set2":
-        labels = ("FDRC+C2", "FARC+C2")
-    elif name == "set3":
-        labels = ("FARC+C1", "FARC+C2")
-    elif name == "set4":
-        labels = ("FARC+C1", "FARC+C3", "FARC+C1 no-load", "FARC+C3 no-load")
-    else:
+def evaluate_claims(name: str, results, loaded_beta=None, nominal_beta=None) -> dict:
+    """{"claim", "reproduced", "window_s", "evidence"} for scenario ``name`` (set1..set4).
+
+    ``results`` are the scenario's RunResults. If a run ended early (plant fault), every run is
+    compared over the common window [0, first fault] and the evidence says so; a claim that holds
+    only over such a window is marked ``"partial": true``.
+    """
+    runs = {r.spec.label: r for r in results}
+    labels = {"set1": ("C1", "C2"), "set2": ("FDRC+C2", "FARC+C2"), "set3": ("FARC+C1", "FARC+C2"),
+              "set4": ("FARC+C1", "FARC+C3", "FARC+C1 no-load", "FARC+C3 no-load")}.get(name)
+    out = {"claim": CLAIMS.get(name, ""), "reproduced": False, "partial": False, "window_s": None, "evidence": ""}
+    if labels is None:
         out["evidence"] = "no paper claim for this scenario"
         return out
-    why = _unstable(runs, labels)
-    if why:
-        out["evidence"] = f"not evaluable: {why}"
+    missing = [lab for lab in labels if lab not in runs]
+    if missing:
+        out["evidence"] = f"not evaluable: run(s) missing: {', '.join(missing)}"
         return out
+    ends = {lab: float(runs[lab].series["t"][-1]) for lab in labels}
+    window = min(ends.values())
+    full = all(runs[lab].fault is None for lab in labels)
+    m = {lab: _windowed(runs[lab], window) for lab in labels}
+    out["window_s"] = window
+    note = "" if full else (f" (over the first {window:.2f} s, before " + ", ".join(
+        f"{lab} faulted at {ends[lab]:.2f} s" for lab in labels if runs[lab].fault is not None) + ")")
     if name == "set1":
-        a, b = runs["C1"]["track_rms"], runs["C2"]["track_rms"]
+        a, b = m["C1"]["track_rms"], m["C2"]["track_rms"]
         ok = all(y < x for x, y in zip(a, b))
-        out.update(reproduced=ok, evidence=f"track RMS [rad] C1 {_fmt(a)} vs C2 {_fmt(b)} (ratio {_norm(a) / _norm(b):.1f})")
+        ev = f"track RMS [rad] C1 {_fmt(a)} vs C2 {_fmt(b)} (C1/C2 = {_norm(a) / _norm(b):.3g})"
     elif name == "set2":
-        a, b = runs["FDRC+C2"]["force_rms"], runs["FARC+C2"]["force_rms"]
+        a, b = m["FDRC+C2"]["force_rms"], m["FARC+C2"]["force_rms"]
         ok = all(y < x for x, y in zip(a, b))
-        out.update(reproduced=ok, evidence=f"force RMS FDRC {_fmt(a)} vs FARC {_fmt(b)} [N, N, N m]")
+        ev = f"force RMS [N, N, N m] FDRC {_fmt(a)} vs FARC {_fmt(b)}"
     elif name == "set3":
-        a, b = runs["FARC+C1"]["force_rms"], runs["FARC+C2"]["force_rms"]
-        ea, eb = runs["FARC+C1"]["delta_1n_error_rms"], runs["FARC+C2"]["delta_1n_error_rms"]
+        a, b = m["FARC+C1"]["force_rms"], m["FARC+C2"]["force_rms"]
+        ea, eb = m["FARC+C1"]["delta_1n_error_rms"], m["FARC+C2"]["delta_1n_error_rms"]
         ok = all(y < x for x, y in zip(a, b)) and all(y < x for x, y in zip(ea, eb))
-        out.update(reproduced=ok, evidence=f"force RMS C1 {_fmt(a)} vs C2 {_fmt(b)}; RMS(Δ̂1n − x_h) C1 {_fmt(ea)} "
-                                           f"vs C2 {_fmt(eb)}")
-    elif name == "set4":
-        d1 = _norm(np.subtract(runs["FARC+C1"]["force_rms"], runs["FARC+C1 no-load"]["force_rms"]))
-        d3 = _norm(np.subtract(runs["FARC+C3"]["force_rms"], runs["FARC+C3 no-load"]["force_rms"]))
-        t1 = _norm(np.subtract(runs["FARC+C1"]["track_rms"], runs["FARC+C1 no-load"]["track_rms"]))
-        t3 = _norm(np.subtract(runs["FARC+C3"]["track_rms"], runs["FARC+C3 no-load"]["track_rms"]))
-        moved = []
+        ev = f"force RMS C1 {_fmt(a)} vs C2 {_fmt(b)}; RMS(Δ̂1n − x_h) C1 {_fmt(ea)} vs C2 {_fmt(eb)}"
+    else:  # set4
+        d1 = _norm(np.subtract(m["FARC+C1"]["force_rms"], m["FARC+C1 no-load"]["force_rms"]))
+        d3 = _norm(np.subtract(m["FARC+C3"]["force_rms"], m["FARC+C3 no-load"]["force_rms"]))
+        t1 = _norm(np.subtract(m["FARC+C1"]["track_rms"], m["FARC+C1 no-load"]["track_rms"]))
+        t3 = _norm(np.subtract(m["FARC+C3"]["track_rms"], m["FARC+C3 no-load"]["track_rms"]))
+        c3 = runs["FARC+C3"].series
+        moved = {}
         if loaded_beta is not None and nominal_beta is not None:
-            for key in ("theta_q_final", "theta_q_observer_final"):
-                est = runs["FARC+C3"][key]
-                for i in (0, 4):
-                    toward = abs(est[i] - loaded_beta[i]) < abs(nominal_beta[i] - loaded_beta[i])
-                    moved.append(toward)
-        ok = d3 < d1 and bool(moved) and all(moved)
-        est = runs["FARC+C3"]
-        out.update(reproduced=ok, evidence=(
-            f"|ΔF_rms| load vs no-load: C1 {d1:.4g}, C3 {d3:.4g}; |Δtrack_rms| C1 {t1:.3g}, C3 {t3:.3g} rad; "
-            f"β1, β5 controller {est['theta_q_final'][0]:.4f}, {est['theta_q_final'][4]:.4f}, observer "
-            f"{est['theta_q_observer_final'][0]:.4f}, {est['theta_q_observer_final'][4]:.4f} "
-            f"(nominal {nominal_beta[0]:.4f}, {nominal_beta[4]:.4f}; loaded {loaded_beta[0]:.4f}, {loaded_beta[4]:.4f}); "
-            f"moved toward loaded: {moved}"))
+            for key, col in (("controller", "theta_q"), ("observer", "theta_o")):
+                for i, nm in ((0, "β1"), (4, "β5")):
+                    est = c3[col][-1, i]
+                    moved[f"{key} {nm}"] = (round(float(est), 4),
+                                            bool(abs(est - loaded_beta[i]) < abs(nominal_beta[i] - loaded_beta[i])))
+        ok = d3 < d1 and bool(moved) and all(v[1] for v in moved.values())
+        ev = (f"|F_rms(load) − F_rms(no load)| C1 {d1:.4g} vs C3 {d3:.4g} [N]; same for tracking RMS C1 {t1:.3g} vs "
+              f"C3 {t3:.3g} rad; final estimates of FARC+C3 (value, moved toward loaded): {moved}; nominal β1, β5 "
+              f"= {nominal_beta[0]:.4f}, {nominal_beta[4]:.4f}, loaded {loaded_beta[0]:.4f}, {loaded_beta[4]:.4f}")
+    out.update(reproduced=bool(ok), partial=bool(ok and not full), evidence=ev + note)
     return out
 
 

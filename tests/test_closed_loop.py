@@ -1,0 +1,94 @@
+"""Closed-loop behaviour on short runs: the orderings that hold in this model (see README results)."""
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from hydroexo_control.experiments import RunSpec, load_scenario, simulate
+from hydroexo_control.experiments.__main__ import main as experiments_main
+
+
+def test_set1_c2_tracks_far_better_than_c1():
+    sc = load_scenario("set1").with_duration(2.0)
+    c1 = simulate(sc, RunSpec("C1", None, "c1")).metrics
+    c2 = simulate(sc, RunSpec("C2", None, "c2")).metrics
+    assert c1["stable"] and c2["stable"]
+    assert np.all(np.array(c2["track_rms"]) * 20 < np.array(c1["track_rms"])), (c1["track_rms"], c2["track_rms"])
+    assert max(c2["track_peak"]) < 1e-3  # rad
+
+
+def test_c3_adaptation_beats_c2_under_an_unknown_shank_load():
+    """Set1 motion with the 2.72 kg load in the plant only: C3's error over the second period is below
+    C2's on every joint (C2 keeps the model error), and the observer's β1, β5 move toward the load."""
+    sc = dataclasses.replace(load_scenario("set1"), load_mass=2.72, duration=8.0)
+    c2 = simulate(sc, RunSpec("C2", None, "c2"))
+    c3 = simulate(sc, RunSpec("C3", None, "c3"))
+
+    def second_period(r):
+        s = r.series
+        return np.sqrt(np.mean((s["q"] - s["q_ref"])[s["t"] >= 4.0] ** 2, axis=0))
+
+    assert np.all(second_period(c3) < second_period(c2)), (second_period(c3), second_period(c2))
+    nominal = c3.metrics["theta_q_nominal"]
+    obs = c3.metrics["theta_q_observer_final"]
+    assert obs[0] > nominal[0] and obs[4] > nominal[4]  # the load raises ZZ1 and MX1
+
+
+def test_set3_farc_c2_gives_smaller_force_than_farc_c1():
+    sc = load_scenario("set3").with_duration(3.0)
+    c1 = simulate(sc, RunSpec("FARC+C1", "farc", "c1")).metrics
+    c2 = simulate(sc, RunSpec("FARC+C2", "farc", "c2")).metrics
+    assert c1["stable"] and c2["stable"]
+    assert np.all(np.array(c2["force_rms"]) < np.array(c1["force_rms"]))
+
+
+def test_closed_loop_result_does_not_depend_on_the_plant_step():
+    sc = load_scenario("set1").with_duration(3.0)
+    a = simulate(sc, RunSpec("C2", None, "c2")).series
+    b = simulate(dataclasses.replace(sc, substeps=8), RunSpec("C2", None, "c2")).series
+    np.testing.assert_allclose(a["q"], b["q"], atol=1e-10)
+    np.testing.assert_allclose(a["u"], b["u"], atol=1e-8)
+
+
+def test_pressure_fault_ends_a_run_as_unstable_with_the_cause():
+    sc = load_scenario("set3").with_duration(6.0)
+    m = simulate(sc, RunSpec("FARC+C1", "farc", "c1")).metrics
+    assert not m["stable"] and "P2 of joint 1" in m["fault"]
+    assert m["force_rms_last_period"] == [None, None, None]
+
+
+def test_experiments_cli_writes_the_metrics_schema(tmp_path, capsys):
+    rc = experiments_main(["--scenario", "set1", "--duration", "0.5", "--out", str(tmp_path), "--jobs", "1",
+                           "--no-plots"])
+    assert rc == 0
+    m = json.loads((tmp_path / "set1" / "metrics.json").read_text())
+    assert m["scenario"] == "set1" and [r["label"] for r in m["runs"]] == ["C1", "C2"]
+    keys = {"label", "high_level", "low_level", "force_rms", "force_peak", "force_rms_last_period", "track_rms",
+            "track_peak", "u_peak", "theta_q_final", "theta_f_final", "stable"}
+    for r in m["runs"]:
+        assert keys <= set(r)
+        assert len(r["theta_q_final"]) == 17 and len(r["theta_f_final"]) == 6
+    assert m["runs"][1]["theta_q_final"][0] == pytest.approx(m["runs"][1]["theta_q_nominal"][0])
+    assert "C2" in capsys.readouterr().out  # the comparison table
+
+
+@pytest.mark.parametrize("text,where", [
+    ("name: x\nduration_s: -1\nreference: trajectory\nruns: [{label: a, low_level: c1}]\n", "duration_s"),
+    ("name: x\nduration_s: 1\nreference: intent\nruns: [{label: a, low_level: c9, high_level: farc}]\n",
+     "runs[0].low_level"),
+    ("name: x\nduration_s: 1\nreference: trajectory\nruns: [{label: a, low_level: c1, colour: red}]\n",
+     "runs[0].colour"),
+    ("name: x\nduration_s: 1\nreference: intent\nruns: [{label: a, low_level: c1}]\n", "runs[0].high_level"),
+    ("name: x\nduration_s: 1\nreference: trajectory\ngain_overrides: {c1: {kp_V_per_rad: [1, 2]}}\n"
+     "runs: [{label: a, low_level: c1}]\n", "c1.kp_V_per_rad"),
+    ("name: x\nduration_s: 1\nreference: trajectory\nruns: []\n", "runs"),
+    ("name: [unclosed\n", "<file>"),
+])
+def test_malformed_scenario_file_is_a_clear_error(tmp_path, capsys, text, where):
+    f = tmp_path / "bad.yaml"
+    f.write_text(text)
+    rc = experiments_main(["--scenario-file", str(f), "--out", str(tmp_path / "out"), "--jobs", "1"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert str(f) in err and where in err and "Traceback" not in err
