@@ -204,6 +204,7 @@ class ArcController:
         out = self._k.kernel(meas.q, meas.qd, self.y, self.v, meas.p1, meas.p2, meas.f_hm, xi,
                              self.theta, self.theta_o, self._gains)
         o = {k: np.asarray(val).ravel() for k, val in zip(_OUTPUTS, out)}
+        o["observer_velocity"] = self.v
         u, sat = saturate(o["u"], self.u_max)
         self.saturation_count += int(sat.any())
         # advance the observer and the estimates to the next sample

@@ -22,7 +22,8 @@ from ..signals import HumanMotion
 from .metrics import run_metrics
 from .scenario import RunSpec, Scenario
 
-__all__ = ["RunResult", "Rig", "build_rig", "simulate", "scenario_gains"]
+__all__ = ["RunResult", "Rig", "build_intent", "build_plant", "build_rig", "reset_controllers", "simulate",
+           "scenario_gains"]
 
 
 def scenario_gains(scenario: Scenario) -> ControllerGains:
@@ -41,24 +42,46 @@ class Rig:
     reference: object          # x_2d(t) for reference 'trajectory'
 
 
-def build_rig(scenario: Scenario, spec: RunSpec, gains: ControllerGains, nominal: ExoModel | None = None) -> Rig:
-    """Plant (true machine, with the load if the run has it) and controllers (nominal model)."""
+def build_plant(scenario: Scenario, spec: RunSpec, gains: ControllerGains,
+                nominal: ExoModel | None = None) -> HydraulicExoPlant:
+    """The true machine of one run (with the scenario's shank load unless the run opts out), reset
+    to the start state of MODEL.md §7."""
     nominal = nominal or ExoModel.default()
     loaded = spec.shank_load and scenario.load_mass > 0
     truth = nominal.with_shank_load(scenario.load_mass, scenario.load_at) if loaded else nominal
     traj = scenario.trajectory
-    disturbances = PlantDisturbances(**scenario.disturbances)
-    plant = HydraulicExoPlant(truth, HumanMotion(traj, truth), gains.dt, scenario.substeps, disturbances,
-                              MeasurementNoise(**scenario.noise))
+    plant = HydraulicExoPlant(truth, HumanMotion(traj, truth), gains.dt, scenario.substeps,
+                              PlantDisturbances(**scenario.disturbances), MeasurementNoise(**scenario.noise))
     plant.reset(traj(0.0))
+    return plant
+
+
+def build_intent(scenario: Scenario, spec: RunSpec, gains: ControllerGains, nominal: ExoModel):
+    """The high level of one run, or None when the scenario feeds x_2d to the low level (Set1)."""
+    if spec.high_level is None:
+        return None
+    return make_intent(spec.high_level, nominal, gains, spec.low_level)
+
+
+def build_rig(scenario: Scenario, spec: RunSpec, gains: ControllerGains, nominal: ExoModel | None = None) -> Rig:
+    """Plant (true machine) and controllers (nominal model), reset on the first measurement."""
+    nominal = nominal or ExoModel.default()
+    plant = build_plant(scenario, spec, gains, nominal)
     meas = plant.measure()
     motion = MotionController(spec.low_level, nominal, gains)
-    motion.reset(meas, traj(0.0))
-    intent = None
-    if spec.high_level is not None:
-        intent = make_intent(spec.high_level, nominal, gains, spec.low_level)
-        intent.reset(nominal.contact_pose(meas.q))
-    return Rig(plant, intent, motion, nominal, traj)
+    intent = build_intent(scenario, spec, gains, nominal)
+    reset_controllers(intent, motion, meas, scenario, nominal)
+    return Rig(plant, intent, motion, nominal, scenario.trajectory)
+
+
+def reset_controllers(intent, motion: MotionController, meas, scenario: Scenario, nominal: ExoModel) -> None:
+    """Activate on the first measurement: Δ̂1n(0) = x_e(q(0)), differentiator at q_m(0), observer at q(0)."""
+    if intent is not None:
+        intent.reset(nominal.contact_pose(meas.q), meas.t)
+        q_m0 = nominal.invkine(nominal.contact_pose(meas.q))
+    else:
+        q_m0 = scenario.trajectory(meas.t)
+    motion.reset(meas, q_m0)
 
 
 @dataclass

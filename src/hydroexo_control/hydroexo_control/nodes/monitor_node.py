@@ -1,0 +1,202 @@
+"""hydroexo_monitor: live status line, recording of every /hydroexo topic, and the run summary.
+
+The summary (``summary.json``) has the experiment runner's metrics schema, computed by the same
+function from the samples seen on the topics, plus the plant's timing statistics. It is written
+when the plant reports its last sample, or — for whatever was run — on Ctrl-C/SIGTERM.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, PlantTruth, ValveCommand
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+
+from ..config import Field
+from ..controllers import nominal_theta_q
+from ..experiments.metrics import run_metrics
+from ..ros import topics as T
+from ..ros.params import COMMON, read_node_parameters
+from ..ros.run_config import resolve_run
+from ..ros.runtime import run_node
+
+SCHEMA = COMMON | {
+    "record_dir": Field("str", "rosbag2 (MCAP) output folder; empty = do not record", default=""),
+    "summary_path": Field("str", "where to write summary.json; empty = do not write", default=""),
+    "status_period_s": Field("float", "status line period [s] (wall clock); 0 = silent", ge=0.0, default=1.0),
+}
+
+_TYPES = {T.JOINT_STATES: JointState, T.ACTUATOR_STATE: ActuatorState, T.WRENCH: WrenchStamped,
+          T.PLANT_TRUTH: PlantTruth, T.MOTION_INTENT: MotionIntent, T.VALVE_COMMAND: ValveCommand,
+          T.CONTROLLER_STATE: ControllerState, T.DIAGNOSTICS: DiagnosticArray}
+
+
+class MonitorNode(Node):
+    def __init__(self):
+        super().__init__("hydroexo_monitor", automatically_declare_parameters_from_overrides=True)
+        self.p = read_node_parameters(self, SCHEMA)
+        self.run = resolve_run(self.p)
+        self.finished, self.exit_code = False, 0
+        self.samples: dict[int, dict] = {}
+        self.fault = ""
+        self.final_stamp = None
+        self.final_seen_at = None
+        self.plant_timing: dict = {}
+        self.saturation_count = 0
+        self.recorder = None
+        if self.p["record_dir"]:
+            from ..recording import BagRecorder
+
+            self.recorder = BagRecorder(Path(self.p["record_dir"]), T.TOPICS)
+        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.t_wall0 = time.monotonic()
+        self._status_last = (0, time.monotonic())
+        for topic, typ in _TYPES.items():
+            self.create_subscription(typ, topic, lambda data, topic=topic: self.on_raw(topic, data), T.QOS, raw=True)
+        if self.p["status_period_s"] > 0:
+            self.create_timer(self.p["status_period_s"], self.print_status, clock=self.wall)
+        self.create_timer(0.2, self.check_final, clock=self.wall)
+
+    # ------------------------------------------------------------------ data
+    def on_raw(self, topic: str, data: bytes):
+        if self.recorder is not None:
+            self.recorder.write(topic, data, self.get_clock().now().nanoseconds)
+        msg = deserialize_message(data, _TYPES[topic])
+        if topic == T.DIAGNOSTICS:
+            for st in msg.status:
+                if st.name == "hydroexo_plant":
+                    self.plant_timing = {kv.key: _num(kv.value) for kv in st.values}
+            return
+        ns = T.stamp_ns(msg.header)
+        slot = self.samples.setdefault(ns, {})
+        if topic == T.JOINT_STATES:
+            slot["q"] = np.array(msg.position)
+        elif topic == T.ACTUATOR_STATE:
+            slot["p1"], slot["p2"] = np.array(msg.p1), np.array(msg.p2)
+        elif topic == T.WRENCH:
+            slot["f"] = np.array([msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z])
+        elif topic == T.VALVE_COMMAND:
+            slot["u"] = np.array(msg.u)
+        elif topic == T.MOTION_INTENT:
+            slot["x_m"], slot["theta_f"] = np.array(msg.x_m), np.array(msg.theta_f)
+        elif topic == T.CONTROLLER_STATE:
+            slot["q_ref"], slot["theta_q"], slot["theta_o"] = (np.array(msg.q_m_hat), np.array(msg.theta_q),
+                                                              np.array(msg.theta_q_observer))
+            self.saturation_count = msg.saturation_count
+        elif topic == T.PLANT_TRUTH:
+            if msg.fault:
+                self.fault = msg.fault_reason
+            else:
+                slot["x_h"], slot["x_e"] = np.array(msg.x_h), np.array(msg.x_e)
+            if msg.finished:
+                self.final_stamp, self.final_seen_at = ns, time.monotonic()
+
+    def series(self) -> dict:
+        keys = ("q", "p1", "p2", "f", "u", "q_ref", "theta_q", "theta_o", "x_h", "x_e")
+        need = keys + (("x_m", "theta_f") if self.run.spec.high_level is not None else ())
+        stamps = sorted(ns for ns, s in self.samples.items() if all(k in s for k in need))
+        out = {"t": np.array([ns * 1e-9 for ns in stamps])}
+        for k in keys + ("x_m", "theta_f"):
+            width = 6 if k == "theta_f" else 17 if k in ("theta_q", "theta_o") else 3
+            if k in need:
+                out[k] = np.array([self.samples[ns][k] for ns in stamps]).reshape(len(stamps), width)
+            else:
+                out[k] = np.full((len(stamps), width), np.nan)
+        if self.run.scenario.reference == "trajectory":  # Set1: error against x_2d (as the batch runner)
+            out["q_ref"] = self.run.scenario.trajectory.sample(out["t"]).T.reshape(len(stamps), 3)
+        return out
+
+    # ------------------------------------------------------------------ status and end
+    def print_status(self):
+        s = self.series()
+        if s["t"].size == 0:
+            print("[monitor] waiting for the first complete sample ...", flush=True)
+            return
+        n_now, t_now = s["t"].size, time.monotonic()
+        n_prev, t_prev = self._status_last
+        self._status_last = (n_now, t_now)
+        rate = (n_now - n_prev) / (t_now - t_prev) if t_now > t_prev else 0.0
+        f_rms = np.sqrt(np.mean(s["f"] ** 2, axis=0))
+        e_rms = np.sqrt(np.mean((s["q"] - s["q_ref"]) ** 2, axis=0))
+        print(f"[monitor] t = {s['t'][-1]:7.3f} s | F_rms = [{f_rms[0]:.3g} N, {f_rms[1]:.3g} N, {f_rms[2]:.3g} N m]"
+              f" | track_rms = [{e_rms[0]:.2e}, {e_rms[1]:.2e}, {e_rms[2]:.2e}] rad | {rate:6.0f} samples/s"
+              f" | faults: {self.fault or 'none'}", flush=True)
+
+    def check_final(self):
+        if self.final_stamp is None or self.finished:
+            return
+        slot = self.samples.get(self.final_stamp, {})
+        complete = "u" in slot and "q_ref" in slot
+        if complete or self.fault or time.monotonic() - self.final_seen_at > 2.0:
+            self.finalize(interrupted=False)
+
+    def finalize(self, interrupted: bool):
+        if self.finished:
+            return
+        self.finished = True
+        s = self.series()
+        low = self.run.spec.low_level
+        theta_nom = nominal_theta_q(self.run.nominal) if low in ("c2", "c3") else None
+        metrics = run_metrics(self.run.scenario, self.run.spec, s, self.fault or None, theta_nom,
+                              self.saturation_count) if s["t"].size else {"label": self.run.spec.label, "stable": False}
+        summary = {"scenario": self.run.scenario.name, "description": self.run.scenario.description,
+                   "mode": self.run.mode, "interrupted": interrupted, "runs": [metrics],
+                   "timing": self.plant_timing, "samples": int(s["t"].size),
+                   "wall_time_s": time.monotonic() - self.t_wall0}
+        if self.recorder is not None:
+            summary["bag"] = {"path": self.p["record_dir"], "counts": dict(self.recorder.counts)}
+            self.recorder.close()
+        if self.p["summary_path"]:
+            path = Path(self.p["summary_path"])
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".json.tmp")
+            tmp.write_text(json.dumps(summary, indent=2, default=_json_default, allow_nan=False))
+            os.replace(tmp, path)
+            print(f"[monitor] summary written to {path}", flush=True)
+        if self.p["status_period_s"] > 0 and s["t"].size:
+            m = metrics
+            print(f"[monitor] {m['label']}: stable={m['stable']} F_rms={_fmt(m['force_rms'])} "
+                  f"track_rms={_fmt(m['track_rms'])} u_peak={_fmt(m['u_peak'])}"
+                  + (f" fault: {self.fault}" if self.fault else ""), flush=True)
+
+    def close(self):
+        self.finalize(interrupted=self.final_stamp is None)
+
+
+def _num(v: str):
+    try:
+        return int(v)
+    except ValueError:
+        try:
+            return float(v)
+        except ValueError:
+            return {"True": True, "False": False, "None": None}.get(v, v)
+
+
+def _fmt(v):
+    return "[" + ", ".join("-" if x is None else f"{x:.3g}" for x in v) + "]"
+
+
+def _json_default(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    raise TypeError(f"not JSON serializable: {type(x)}")
+
+
+def main(args=None) -> int:
+    return run_node(MonitorNode, "hydroexo_monitor", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

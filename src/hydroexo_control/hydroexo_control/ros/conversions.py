@@ -1,0 +1,120 @@
+"""Messages <-> the controllers' plain-Python types. Lossless (float64 throughout), no control logic."""
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, PlantTruth, ValveCommand
+from sensor_msgs.msg import JointState
+
+from ..interfaces import JOINT_NAMES, MeasurementError, Measurements
+from .topics import WRENCH_FRAME, stamp_ns, to_stamp
+
+__all__ = ["measurement_msgs", "measurements_from_msgs", "intent_msg", "q_m_from_intent", "valve_command_msg",
+           "u_from_valve_command", "controller_state_msg", "plant_truth_msg"]
+
+
+def _arr(values, name: str, n: int = 3) -> np.ndarray:
+    a = np.asarray(values, dtype=float)
+    if a.shape != (n,):
+        raise MeasurementError(f"{name} must have {n} elements, got {a.size}")
+    return a
+
+
+def measurement_msgs(ns: int, meas: Measurements, torque, load_force, displacement):
+    """(JointState, ActuatorState, WrenchStamped) of one sample, all stamped ``ns``."""
+    stamp = to_stamp(ns)
+    js = JointState()
+    js.header.stamp = stamp
+    js.name = list(JOINT_NAMES)
+    js.position, js.velocity, js.effort = (np.asarray(v, float).tolist() for v in (meas.q, meas.qd, torque))
+    act = ActuatorState()
+    act.header.stamp = stamp
+    act.name = list(JOINT_NAMES)
+    act.p1, act.p2 = meas.p1.tolist(), meas.p2.tolist()
+    act.load_force, act.cylinder_displacement = np.asarray(load_force, float).tolist(), np.asarray(displacement, float).tolist()
+    wr = WrenchStamped()
+    wr.header.stamp = stamp
+    wr.header.frame_id = WRENCH_FRAME
+    wr.wrench.force.x, wr.wrench.force.y, wr.wrench.torque.z = (float(v) for v in meas.f_hm)
+    return js, act, wr
+
+
+def measurements_from_msgs(js: JointState, act: ActuatorState, wr: WrenchStamped) -> Measurements:
+    """The controllers' Measurements from the three measurement messages of one stamp.
+
+    Joints are taken in the message's name order when names are given (a driver may order them
+    differently); a wrong length or a missing joint is a :class:`MeasurementError`.
+    """
+    order = [0, 1, 2]
+    if js.name:
+        try:
+            order = [list(js.name).index(n) for n in JOINT_NAMES]
+        except ValueError:
+            raise MeasurementError(f"joint_states names {list(js.name)} must contain {list(JOINT_NAMES)}") from None
+    if len(js.position) != len(js.name or order) or len(js.velocity) != len(js.position):
+        raise MeasurementError(f"joint_states has {len(js.position)} positions, {len(js.velocity)} velocities "
+                               f"for {len(js.name or order)} joints")
+    q = _arr(np.asarray(js.position, float)[order], "joint_states.position")
+    qd = _arr(np.asarray(js.velocity, float)[order], "joint_states.velocity")
+    f = np.array([wr.wrench.force.x, wr.wrench.force.y, wr.wrench.torque.z])
+    return Measurements(stamp_ns(js.header) * 1e-9, q, qd, _arr(act.p1, "actuator_state.p1"),
+                        _arr(act.p2, "actuator_state.p2"), f)
+
+
+def intent_msg(ns: int, out) -> MotionIntent:
+    m = MotionIntent()
+    m.header.stamp = to_stamp(ns)
+    m.x_m, m.q_m, m.force_integral = out.x_m.tolist(), out.q_m.tolist(), out.x1.tolist()
+    m.theta_f, m.z1 = out.theta_f.tolist(), out.z1.tolist()
+    return m
+
+
+def q_m_from_intent(msg: MotionIntent) -> np.ndarray:
+    return _arr(msg.q_m, "motion_intent.q_m")
+
+
+def valve_command_msg(ns: int, u, saturated, sequence: int, safe_state: bool = False) -> ValveCommand:
+    m = ValveCommand()
+    m.header.stamp = to_stamp(ns)
+    m.name = list(JOINT_NAMES)
+    m.u = np.asarray(u, float).tolist()
+    m.saturated = [bool(s) for s in saturated]
+    m.sequence = int(sequence) & 0xFFFFFFFF
+    m.safe_state = bool(safe_state)
+    return m
+
+
+def u_from_valve_command(msg: ValveCommand) -> np.ndarray:
+    return _arr(msg.u, "valve_command.u")
+
+
+def controller_state_msg(ns: int, kind: str, cmd, theta_q=None, theta_o=None, saturation_count: int = 0,
+                         fault: str = "") -> ControllerState:
+    """ControllerState of one motion-stage sample (ARC internals where the law has them)."""
+    m = ControllerState()
+    m.header.stamp = to_stamp(ns)
+    m.low_level = kind
+    ref, out = cmd.reference, cmd.low_level
+    m.q_m_hat, m.qd_m_hat = ref.q.tolist(), ref.qd.tolist()
+    m.tracking_error = np.asarray(out.tracking_error, float).tolist()
+    d = out.diagnostics
+    nan3 = [float("nan")] * 3
+    m.observer_velocity = d["observer_velocity"].tolist() if "observer_velocity" in d else nan3
+    if "z3" in d:
+        m.z3, m.z4, m.load_force_desired = d["z3"].tolist(), d["z4"].tolist(), d["P_Ld"].tolist()
+    else:
+        m.z3 = m.z4 = m.load_force_desired = nan3
+    nan17 = [float("nan")] * 17
+    m.theta_q = np.asarray(theta_q, float).tolist() if theta_q is not None else nan17
+    m.theta_q_observer = np.asarray(theta_o, float).tolist() if theta_o is not None else nan17
+    m.saturation_count = int(saturation_count) & 0xFFFFFFFF
+    m.fault, m.fault_reason = bool(fault), fault
+    return m
+
+
+def plant_truth_msg(ns: int, x_h, x_e, fault: str = "", finished: bool = False) -> PlantTruth:
+    m = PlantTruth()
+    m.header.stamp = to_stamp(ns)
+    m.x_h, m.x_e = np.asarray(x_h, float).tolist(), np.asarray(x_e, float).tolist()
+    m.fault, m.fault_reason, m.finished = bool(fault), fault, bool(finished)
+    return m

@@ -1,0 +1,44 @@
+"""Topic names, types and QoS of the hydroexo graph (the hardware contract, see README)."""
+from __future__ import annotations
+
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = ["TOPICS", "QOS", "stamp_ns", "to_stamp", "JOINT_STATES", "ACTUATOR_STATE", "WRENCH", "PLANT_TRUTH",
+           "MOTION_INTENT", "VALVE_COMMAND", "CONTROLLER_STATE", "DIAGNOSTICS", "CLOCK", "WRENCH_FRAME"]
+
+JOINT_STATES = "/hydroexo/joint_states"          # sensor_msgs/JointState: q [rad], q̇ [rad/s], τ_act [N m]
+ACTUATOR_STATE = "/hydroexo/actuator_state"      # hydroexo_msgs/ActuatorState: P1, P2 [Pa]
+WRENCH = "/hydroexo/wrench"                      # geometry_msgs/WrenchStamped: F_x, F_y [N], τ_z [N m]
+PLANT_TRUTH = "/hydroexo/plant_truth"            # hydroexo_msgs/PlantTruth (simulation only)
+MOTION_INTENT = "/hydroexo/motion_intent"        # hydroexo_msgs/MotionIntent: x_m, q_m, x1, θ̂_F
+VALVE_COMMAND = "/hydroexo/valve_command"        # hydroexo_msgs/ValveCommand: u [V]
+CONTROLLER_STATE = "/hydroexo/controller_state"  # hydroexo_msgs/ControllerState
+DIAGNOSTICS = "/hydroexo/diagnostics"            # diagnostic_msgs/DiagnosticArray
+CLOCK = "/clock"                                 # rosgraph_msgs/Clock (lockstep mode only)
+WRENCH_FRAME = "back_plate"
+
+TOPICS = {
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    ACTUATOR_STATE: "hydroexo_msgs/msg/ActuatorState",
+    WRENCH: "geometry_msgs/msg/WrenchStamped",
+    PLANT_TRUTH: "hydroexo_msgs/msg/PlantTruth",
+    MOTION_INTENT: "hydroexo_msgs/msg/MotionIntent",
+    VALVE_COMMAND: "hydroexo_msgs/msg/ValveCommand",
+    CONTROLLER_STATE: "hydroexo_msgs/msg/ControllerState",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+#: Reliable, keep last 10: lockstep must not lose a sample; on loopback it costs nothing.
+QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
+
+
+def stamp_ns(header) -> int:
+    """Integer nanoseconds of a std_msgs/Header stamp (exact, used as the sample key)."""
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def to_stamp(ns: int):
+    """builtin_interfaces/Time from integer nanoseconds."""
+    from builtin_interfaces.msg import Time
+
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))

@@ -1,0 +1,226 @@
+"""hydroexo_plant: the simulated exoskeleton as a ROS 2 node (a stand-in for the hardware driver).
+
+Publishes what a real machine's driver publishes (joint states, actuator pressures, the interaction
+wrench) plus the simulation's ground truth, and applies the valve commands it receives.
+
+* lockstep: the plant publishes sample k (and /clock = t_k), waits for the valve command stamped
+  t_k, steps one control period with it, publishes sample k+1. Deterministic.
+* realtime: a 1 kHz wall-clock timer steps the plant with the latest command (zero-order hold) and
+  publishes; the node measures the sense-to-actuate latency of every command.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from hydroexo_msgs.msg import ActuatorState, PlantTruth, ValveCommand
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+
+from hydroexo_control.config import Field
+from hydroexo_control.experiments.runner import build_plant
+from hydroexo_control.ros import topics as T
+from hydroexo_control.ros.conversions import measurement_msgs, plant_truth_msg, u_from_valve_command
+from hydroexo_control.ros.params import COMMON, read_node_parameters
+from hydroexo_control.ros.run_config import resolve_run
+from hydroexo_control.ros.runtime import run_node
+
+from .plant import PlantFault
+
+SCHEMA = COMMON | {
+    "min_subscribers": Field("int", "joint_states subscribers to wait for before starting", ge=0, default=3),
+    "settle_s": Field("float", "extra wait once they are there, for the rest of discovery [s]", ge=0.0,
+                      default=0.5),
+    "start_timeout_s": Field("float", "give up if the graph is not up by then [s]", gt=0.0, default=30.0),
+    "command_timeout_s": Field("float", "lockstep: fault if no command arrives for this long [s]", gt=0.0,
+                               default=10.0),
+    "publish_truth": Field("bool", "publish /hydroexo/plant_truth (simulation ground truth)", default=True),
+}
+
+
+class PlantNode(Node):
+    def __init__(self):
+        super().__init__("hydroexo_plant", automatically_declare_parameters_from_overrides=True)
+        self.p = read_node_parameters(self, SCHEMA)
+        self.run = resolve_run(self.p)
+        self.plant = build_plant(self.run.scenario, self.run.spec, self.run.gains, self.run.nominal)
+        self.dt_ns = int(round(self.run.gains.dt * 1e9))
+        self.n_steps = int(round(self.run.scenario.duration / self.run.gains.dt))
+        self.k = 0
+        self.finished, self.exit_code = False, 0
+        self.fault = ""
+        pub = lambda typ, name: self.create_publisher(typ, name, T.QOS)  # noqa: E731
+        self.pub_js, self.pub_act, self.pub_wr = pub(JointState, T.JOINT_STATES), pub(ActuatorState, T.ACTUATOR_STATE), \
+            pub(WrenchStamped, T.WRENCH)
+        self.pub_truth = pub(PlantTruth, T.PLANT_TRUTH)
+        self.pub_diag = pub(DiagnosticArray, T.DIAGNOSTICS)
+        self.pub_clock = self.create_publisher(ClockMsg, T.CLOCK, 10) if self.run.mode == "lockstep" else None
+        self.create_subscription(ValveCommand, T.VALVE_COMMAND, self.on_command, T.QOS)
+        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.u = np.zeros(3)
+        self.waiting_since = None
+        self.pending_ns = None
+        # realtime bookkeeping: stamp -> wall time of publication; latencies of answered commands
+        self.sent: dict[int, float] = {}
+        self.latencies: list[float] = []
+        self.late = 0
+        self.t_start = None
+        self.t0_wall = time.monotonic()
+        self.ready_since = None
+        self.start_timer = self.create_timer(0.05, self.try_start, clock=self.wall)
+        self.create_timer(0.5, self.publish_diagnostics, clock=self.wall)
+        self.get_logger().info(f"{self.run.spec.label} on {self.run.scenario.name}, {self.run.mode}, "
+                               f"{self.run.scenario.duration:g} s")
+
+    # ------------------------------------------------------------------ start-up
+    def try_start(self):
+        ready = (self.pub_js.get_subscription_count() >= self.p["min_subscribers"]
+                 and self.count_publishers(T.VALVE_COMMAND) >= 1)
+        if not ready:
+            if time.monotonic() - self.t0_wall > self.p["start_timeout_s"]:
+                self.stop(f"graph not up after {self.p['start_timeout_s']:g} s (joint_states subscribers: "
+                          f"{self.pub_js.get_subscription_count()}, valve_command publishers: "
+                          f"{self.count_publishers(T.VALVE_COMMAND)})", code=3)
+            return
+        if self.ready_since is None:
+            self.ready_since = time.monotonic()
+        if time.monotonic() - self.ready_since < self.p["settle_s"]:
+            return
+        self.start_timer.cancel()
+        self.t_start = time.monotonic()
+        if self.run.mode == "lockstep":
+            self.create_timer(0.5, self.watchdog, clock=self.wall)
+            self.publish_sample()
+        else:
+            self.create_timer(self.run.gains.dt, self.realtime_tick, clock=self.wall)
+            self.publish_sample()
+
+    # ------------------------------------------------------------------ samples
+    def stamp(self) -> int:
+        return self.k * self.dt_ns
+
+    def publish_sample(self, finished: bool = False):
+        ns = self.stamp()
+        if self.run.mode == "realtime":
+            ns = self.get_clock().now().nanoseconds
+        meas = self.plant.measure()
+        m = self.plant.model
+        torque = m.actuator_torque(meas.q, meas.p1, meas.p2)
+        xL, _, _, _ = m.cylinder_state(meas.q)
+        if self.pub_clock is not None:
+            c = ClockMsg()
+            c.clock = T.to_stamp(ns)
+            self.pub_clock.publish(c)
+        js, act, wr = measurement_msgs(ns, meas, torque, m.load_force(meas.p1, meas.p2), xL)
+        last = finished or self.k >= self.n_steps
+        if self.p["publish_truth"]:
+            truth = self.plant.truth()
+            self.pub_truth.publish(plant_truth_msg(ns, truth.x_h, truth.x_e, finished=last))
+        self.pending_ns = ns
+        self.waiting_since = time.monotonic()
+        if self.run.mode == "realtime":
+            self.sent[ns] = time.perf_counter()
+            if len(self.sent) > 2000:  # unanswered for two seconds: missing
+                self.sent.pop(next(iter(self.sent)))
+        self.pub_js.publish(js)
+        self.pub_act.publish(act)
+        self.pub_wr.publish(wr)
+
+    def on_command(self, msg: ValveCommand):
+        ns = T.stamp_ns(msg.header)
+        try:
+            u = u_from_valve_command(msg)
+        except ValueError as exc:
+            self.get_logger().error(f"rejected valve command: {exc}", throttle_duration_sec=1.0)
+            return
+        if self.run.mode == "realtime":
+            t_sent = self.sent.pop(ns, None)
+            if t_sent is not None:
+                lat = time.perf_counter() - t_sent
+                self.latencies.append(lat)
+                if lat > self.run.gains.dt:
+                    self.late += 1
+            self.u = u
+            return
+        if ns != self.pending_ns or self.finished:
+            return  # an old or duplicate answer
+        self.step(u)
+
+    def step(self, u):
+        if self.k >= self.n_steps:
+            self.stop("")
+            return
+        try:
+            self.plant.step(u)
+        except PlantFault as exc:
+            self.stop(str(exc), code=4)
+            return
+        self.k += 1
+        self.publish_sample()
+
+    def realtime_tick(self):
+        if self.finished:
+            return
+        self.step(self.u)
+
+    def watchdog(self):
+        if self.finished or self.waiting_since is None:
+            return
+        if time.monotonic() - self.waiting_since > self.p["command_timeout_s"]:
+            self.stop(f"no valve command for the sample at t = {self.pending_ns * 1e-9:.3f} s "
+                      f"within {self.p['command_timeout_s']:g} s", code=5)
+
+    # ------------------------------------------------------------------ end
+    def stop(self, fault: str, code: int = 0):
+        if self.finished:
+            return
+        self.fault = fault
+        if fault:
+            self.get_logger().error(fault)
+        if fault:  # the last good sample was published already; report the fault under its stamp
+            last = self.pending_ns if self.pending_ns is not None else 0
+            nan = np.full(3, np.nan)
+            self.pub_truth.publish(plant_truth_msg(last, nan, nan, fault=fault, finished=True))
+        self.publish_diagnostics(final=True)
+        self.finished, self.exit_code = True, code
+
+    def timing(self) -> dict:
+        wall = (time.monotonic() - self.t_start) if self.t_start else 0.0
+        out = {"mode": self.run.mode, "steps": self.k, "wall_s": wall,
+               "rate_hz": self.k / wall if wall > 0 else 0.0}
+        if self.run.mode == "realtime":
+            lat = np.array(self.latencies) * 1e3
+            out.update(commands_received=int(lat.size), late=self.late,
+                       missing=max(0, self.k - int(lat.size)),
+                       latency_ms_p50=float(np.percentile(lat, 50)) if lat.size else None,
+                       latency_ms_p99=float(np.percentile(lat, 99)) if lat.size else None,
+                       latency_ms_max=float(lat.max()) if lat.size else None)
+        return out
+
+    def publish_diagnostics(self, final: bool = False):
+        st = DiagnosticStatus()
+        st.name, st.hardware_id = "hydroexo_plant", "simulator"
+        st.level = DiagnosticStatus.ERROR if self.fault else DiagnosticStatus.OK
+        st.message = self.fault or ("finished" if final else "running")
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in (self.timing() | {"t_s": self.k * self.run.gains.dt,
+                                                                                   "final": final}).items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg() if self.run.mode == "realtime" else T.to_stamp(self.stamp())
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    def close(self):
+        """Nothing to release: the plant holds no files or devices."""
+
+
+def main(args=None) -> int:
+    return run_node(PlantNode, "hydroexo_plant", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
