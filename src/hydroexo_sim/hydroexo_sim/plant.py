@@ -74,9 +74,9 @@ class PlantTruth:
 
 
 def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function:
-    """x_next = step(x, u, W): ``substeps`` RK4 steps of length dt/substeps.
-
-    W (15 × (2·substeps + 1)) holds [x_h (3); D̃ (12)] sampled at t, t + h/2, t + h, ... .
+    """[x_next (12), V1, V2, h at x_next (9)] = step([x (12), u (3), vec(W)]): ``substeps`` RK4 steps
+    of length dt/substeps. W (15 × (2·substeps + 1)) holds [x_h (3); D̃ (12)] sampled at t, t + h/2,
+    t + h, ... (column-major). Inputs and outputs are packed: one conversion each per call.
     """
     p, beta = model.params, ca.DM(model.beta)
     x, u, w = ca.SX.sym("x", 12), ca.SX.sym("u", 3), ca.SX.sym("w", 15)
@@ -87,8 +87,10 @@ def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function
     p1d, p2d = eq.pressure_rates(p, q, qd, p1, p2, u, d31, d32)
     rhs = ca.Function("rhs", [x, u, w], [ca.vertcat(qd, qdd, p1d, p2d)])
 
-    X, U = ca.MX.sym("x", 12), ca.MX.sym("u", 3)
-    W = ca.MX.sym("W", 15, 2 * substeps + 1)
+    n_w = 15 * (2 * substeps + 1)
+    packed = ca.MX.sym("in", 15 + n_w)
+    X, U = packed[0:12], packed[12:15]
+    W = ca.reshape(packed[15:], 15, 2 * substeps + 1)
     h = dt / substeps
     xk = X
     for k in range(substeps):
@@ -98,7 +100,9 @@ def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function
         k3 = rhs(xk + h / 2 * k2, U, wm)
         k4 = rhs(xk + h * k3, U, w1)
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("plant_step", [X, U, W], [xk])
+    V1, V2 = eq.chamber_volumes(p, xk[0:3])
+    out = ca.vertcat(xk, V1, V2, eq.moment_arm(p, xk[0:3]))
+    return ca.Function("plant_step", [packed], [out])
 
 
 class HydraulicExoPlant:
@@ -136,6 +140,7 @@ class HydraulicExoPlant:
         self._k = 0
         self._t0 = 0.0
         self._u = np.zeros(3)
+        self._truth_key, self._truth = None, None
         self.fault: PlantFault | None = None
 
     # ------------------------------------------------------------------ state
@@ -195,15 +200,16 @@ class HydraulicExoPlant:
         if not self._quiet:
             for j, s in enumerate(times):
                 W[3:15, j] = self.disturbances.sample(s)
-        self._x = np.asarray(self._step(self._x, self._u, W)).ravel()
+        out = self._step(np.concatenate([self._x, self._u, W.ravel(order="F")])).full().ravel()
+        self._x = out[0:12]
         self._k += 1
-        self._check()
+        self._check(out[12:15], out[15:18], out[18:21])
 
     def _raise(self, cause: str) -> None:
         self.fault = PlantFault(cause, self.t, {k: v.tolist() for k, v in self.state.items()})
         raise self.fault
 
-    def _check(self) -> None:
+    def _check(self, V1=None, V2=None, h=None) -> None:
         x, p = self._x, self.model.params
         if not np.all(np.isfinite(x)):
             self._raise("state is not finite (divergence)")
@@ -213,7 +219,8 @@ class HydraulicExoPlant:
             if bad.size:
                 i = bad[0]
                 self._raise(f"{name} of joint {i} = {pr[i]:.6g} Pa is outside [0, P_s = {p.Ps:g}] Pa")
-        _, h, V1, V2 = self.model.cylinder_state(q)
+        if V1 is None:
+            _, h, V1, V2 = self.model.cylinder_state(q)
         for name, vol in (("V1", V1), ("V2", V2)):
             bad = np.flatnonzero(vol <= 0.0)
             if bad.size:
@@ -226,9 +233,12 @@ class HydraulicExoPlant:
 
     # ------------------------------------------------------------------ outputs
     def truth(self) -> PlantTruth:
-        """x_h and x_e at the current time (for monitors and metrics only)."""
-        q = self._x[0:3]
-        return PlantTruth(self.t, np.asarray(self.human(self.t)), self.model.contact_pose(q))
+        """x_h and x_e at the current time (for monitors and metrics only); computed once per sample."""
+        key = (self._k, self._t0, self._x.tobytes(), id(self.human))
+        if self._truth_key != key:
+            self._truth = PlantTruth(self.t, np.asarray(self.human(self.t)), self.model.contact_pose(self._x[0:3]))
+            self._truth_key = key
+        return self._truth
 
     def interaction_wrench(self) -> np.ndarray:
         """F_hm = K (x_h − x_e) + D̃1 at the current time (3,) [N, N, N m], noise-free."""

@@ -152,6 +152,19 @@ class ArcKernel:
                     v_rate=ydd_r, theta_rate=theta_rate, theta_o_rate=theta_o_rate, ydd_r=ydd_r, K3s1=K3s1,
                     K4s1=K4s1, Kq=Kq, P_Ld_dot=P_Ld_dot, Q_Lda=Q_lda)
         self.kernel = ca.Function("arc_kernel", ins, [outs[k] for k in _OUTPUTS], names, list(_OUTPUTS))
+        # the same computation with all inputs stacked into one vector and all outputs into another:
+        # a CasADi call from Python costs ~5 µs per argument, so this is what runs every tick
+        X = ca.SX.sym("inputs", sum(a.numel() for a in ins))
+        parts, o = [], 0
+        for a in ins:
+            parts.append(X[o:o + a.numel()])
+            o += a.numel()
+        packed = ca.vertcat(*[outs[k] for k in _OUTPUTS])
+        self.kernel_packed = ca.Function("arc_kernel_packed", [X], [ca.substitute([packed], ins, parts)[0]],
+                                         ["inputs"], ["outputs"])
+        sizes = [outs[k].numel() for k in _OUTPUTS]
+        offsets = np.cumsum([0] + sizes)
+        self.slices = {k: slice(int(offsets[i]), int(offsets[i + 1])) for i, k in enumerate(_OUTPUTS)}
         p_ins = [q, v, xi, th, f, gp]
         p_names = ["q", "v", "xi", "theta", "f_hm", "gains"]
         self.p_ld = ca.Function("P_Ld", p_ins, [P_Ld], p_names, ["P_Ld"])
@@ -201,9 +214,10 @@ class ArcController:
 
     def update(self, t: float, meas: Measurements, ref: DesiredTrajectory) -> LowLevelOutput:
         xi = np.concatenate([ref.q, ref.qd, ref.qdd, ref.qddd])
-        out = self._k.kernel(meas.q, meas.qd, self.y, self.v, meas.p1, meas.p2, meas.f_hm, xi,
-                             self.theta, self.theta_o, self._gains)
-        o = {k: np.asarray(val).ravel() for k, val in zip(_OUTPUTS, out)}
+        x = np.concatenate([meas.q, meas.qd, self.y, self.v, meas.p1, meas.p2, meas.f_hm, xi, self.theta,
+                            self.theta_o, self._gains])
+        packed = self._k.kernel_packed(x).full().ravel()
+        o = {k: packed[sl] for k, sl in self._k.slices.items()}
         o["observer_velocity"] = self.v
         u, sat = saturate(o["u"], self.u_max)
         self.saturation_count += int(sat.any())
