@@ -190,7 +190,8 @@ class Graph:
 def _merge_summary(out: Path, graph: Graph, extra: dict) -> dict | None:
     path = out / "summary.json"
     summary = json.loads(path.read_text()) if path.is_file() else {"runs": [], "note": "the monitor wrote no summary"}
-    summary["processes"] = {n: {"exit_code": c.returncode, "cpu_s": c.cpu_s} for n, c in graph.children.items()}
+    summary["processes"] = {n: {"pid": c.proc.pid, "exit_code": c.returncode, "cpu_s": c.cpu_s}
+                            for n, c in graph.children.items()}
     wall = summary.get("wall_time_s")
     if wall:
         for p in summary["processes"].values():

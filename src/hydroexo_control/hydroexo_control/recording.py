@@ -725,7 +725,9 @@ def _type_hashes(scan: _Scan) -> dict[int, str]:
         try:
             if enc != "ros2msg":
                 raise ValueError(enc)
-            ts = get_typestore(_store_enum())
+            from rosbags.typesys import Stores
+
+            ts = get_typestore(Stores.EMPTY)  # the schema text carries every dependency
             ts.register(get_types_from_msg(data.decode(), name))
             out[sid] = ts.hash_rihs01(name)
         except Exception:  # noqa: BLE001 - the hash is informative only; readers accept ''

@@ -47,6 +47,7 @@ class MonitorNode(Node):
         self.run = resolve_run(self.p)
         self.finished, self.exit_code = False, 0
         self.samples: dict[int, dict] = {}
+        self.truth_seen = False
         self.fault = ""
         self.final_stamp = None
         self.final_seen_at = None
@@ -93,6 +94,7 @@ class MonitorNode(Node):
                                                               np.array(msg.theta_q_observer))
             self.saturation_count = msg.saturation_count
         elif topic == T.PLANT_TRUTH:
+            self.truth_seen = True
             if msg.fault:
                 self.fault = msg.fault_reason
             else:
@@ -103,6 +105,8 @@ class MonitorNode(Node):
     def series(self) -> dict:
         keys = ("q", "p1", "p2", "f", "u", "q_ref", "theta_q", "theta_o", "x_h", "x_e")
         need = keys + (("x_m", "theta_f") if self.run.spec.high_level is not None else ())
+        if not self.truth_seen:  # a hardware driver publishes no ground truth
+            need = tuple(k for k in need if k not in ("x_h", "x_e"))
         stamps = sorted(ns for ns, s in self.samples.items() if all(k in s for k in need))
         out = {"t": np.array([ns * 1e-9 for ns in stamps])}
         for k in keys + ("x_m", "theta_f"):

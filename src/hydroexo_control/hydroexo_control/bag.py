@@ -1,0 +1,393 @@
+"""Inspect hydroexo bags: ``python -m hydroexo_control.bag info DIR`` and ``... plot DIR [--out F.png]``.
+
+``info`` prints, per topic, the type, the message count, the first and last bag timestamp and the
+mean rate, and the bag's duration. ``plot`` draws four stacked panels against time from the first
+message: interaction wrench (``/hydroexo/wrench``), joint tracking error
+(``/hydroexo/controller_state``), chamber pressures (``/hydroexo/actuator_state``) and valve
+commands (``/hydroexo/valve_command``); a panel whose topic is absent is skipped with a note.
+
+Both commands first :func:`~hydroexo_control.recording.recover` a bag left unclosed by a crash and
+say so. Errors (missing directory, not a bag, bag still being recorded) are one line on stderr with
+exit code 2.
+
+The same reading is available as functions: :func:`read_bag`, :func:`bag_info`, :func:`plot_bag`.
+Messages are decoded with rosbags (``deserialize_cdr``) using the ROS 2 Jazzy standard types plus
+the definitions stored in the bag itself, so a bag recorded with an older ``hydroexo_msgs``
+still decodes as it was written.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+
+from .recording import BagError, UnclosedBagError, hydroexo_msg_dir, needs_recovery, recover
+
+__all__ = ["read_bag", "bag_info", "format_info", "plot_bag", "main", "PLOT_TOPICS"]
+
+PLOT_TOPICS = {
+    "wrench": "/hydroexo/wrench",
+    "tracking": "/hydroexo/controller_state",
+    "pressure": "/hydroexo/actuator_state",
+    "valve": "/hydroexo/valve_command",
+}
+_JOINTS = ("ankle", "knee", "hip")
+
+
+def _check_closed(path: Path) -> Path:
+    path = Path(path)
+    if needs_recovery(path):  # raises NotABagError / BagBusyError
+        raise UnclosedBagError(f"{path} was not closed cleanly (recorder killed?); "
+                               f"run hydroexo_control.recording.recover({str(path)!r}) first")
+    return path
+
+
+def _typestore_for(connections):
+    """Jazzy standard types plus every definition stored in the bag (hydroexo .msg files if absent)."""
+    from rosbags.interfaces import MessageDefinitionFormat
+    from rosbags.typesys import get_types_from_msg, get_typestore
+
+    from .recording import _store_enum
+
+    ts = get_typestore(_store_enum())
+    for c in connections:
+        if c.msgtype in ts.fielddefs:
+            continue
+        if c.msgdef.format == MessageDefinitionFormat.MSG and c.msgdef.data:
+            ts.register(get_types_from_msg(c.msgdef.data, c.msgtype))
+        elif c.msgtype.startswith("hydroexo_msgs/"):
+            f = hydroexo_msg_dir() / f"{c.msgtype.rsplit('/', 1)[1]}.msg"
+            if not f.is_file():
+                raise BagError(f"type {c.msgtype} of {c.topic} has no definition in the bag nor {f}")
+            ts.register(get_types_from_msg(f.read_text(encoding="utf8"), c.msgtype))
+        else:
+            raise BagError(f"type {c.msgtype} of {c.topic} has no definition in the bag and is not a "
+                           "Jazzy standard type")
+    return ts
+
+
+def _decode(ts, raw, msgtype: str):
+    """``ts.deserialize_cdr`` that tolerates trailing bytes after the CDR content.
+
+    rclpy (Fast CDR) sizes a message with an empty float64 sequence 4 bytes too long per such
+    sequence (measured: an empty ``JointState`` is 44 bytes, its content 36), and rosbags
+    rejects that with "CDR message size mismatch"; ROS 2 readers ignore the extra bytes. The
+    content is decoded exactly as rosbags would, only the trailing-size check is skipped.
+    """
+    from rosbags.serde import SerdeError
+
+    try:
+        return ts.deserialize_cdr(raw, msgtype)
+    except SerdeError as exc:
+        if "size mismatch" not in str(exc) or bytes(raw[:2]) not in (b"\x00\x00", b"\x00\x01"):
+            raise
+    msgdef = ts.get_msgdef(msgtype)
+    func = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
+    return func(memoryview(raw)[4:], 0, msgdef.cls, ts)[0]
+
+
+def read_bag(path: Path, topics=None) -> dict[str, list[tuple[int, object]]]:
+    """Every message of a closed bag, decoded, grouped by topic in bag-time order.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Bag directory.
+    topics : iterable of str, optional
+        Only these topics (default: all). Each must be in the bag.
+
+    Returns
+    -------
+    dict[str, list[tuple[int, object]]]
+        topic -> [(t_ns, msg)]: bag timestamp in ns and the rosbags message object (fields as
+        in the .msg, arrays as numpy arrays). Topics without messages map to ``[]``.
+
+    Raises
+    ------
+    NotABagError, UnclosedBagError, BagBusyError
+        See :mod:`hydroexo_control.recording`; an unclosed bag must be recovered first.
+    KeyError
+        If a requested topic is not in the bag.
+    """
+    from rosbags.rosbag2 import Reader
+
+    path = _check_closed(path)
+    with Reader(path) as reader:
+        conns = reader.connections
+        if topics is not None:
+            topics = list(topics)
+            have = {c.topic for c in conns}
+            missing = [t for t in topics if t not in have]
+            if missing:
+                raise KeyError(f"{path} has no topic {missing}; it has {sorted(have)}")
+            conns = [c for c in conns if c.topic in topics]
+        ts = _typestore_for(conns)
+        out: dict[str, list[tuple[int, object]]] = {c.topic: [] for c in conns}
+        for conn, t_ns, raw in reader.messages(connections=conns):
+            out[conn.topic].append((t_ns, _decode(ts, raw, conn.msgtype)))
+    return out
+
+
+def bag_info(path: Path) -> dict:
+    """Summary of a closed bag.
+
+    Returns
+    -------
+    dict
+        ``path``, ``storage`` ('mcap'), ``files`` (names), ``message_count``, ``start_ns`` and
+        ``end_ns`` (ns, first/last bag timestamp, None if empty), ``duration_s`` (s, last minus
+        first), ``recovered`` (True if :func:`recover` rebuilt it), and ``topics``: topic ->
+        {``type``, ``count``, ``first_ns``, ``last_ns`` (ns or None), ``rate_hz`` (Hz, mean
+        (count-1)/(last-first), None if fewer than 2 messages or no time span)}.
+
+    Raises
+    ------
+    NotABagError, UnclosedBagError, BagBusyError
+        As :func:`read_bag`.
+    """
+    from rosbags.rosbag2 import Reader
+
+    path = _check_closed(path)
+    with Reader(path) as reader:
+        topics = {c.topic: {"type": c.msgtype, "count": 0, "first_ns": None, "last_ns": None, "rate_hz": None}
+                  for c in reader.connections}
+        for conn, t_ns, _ in reader.messages():
+            d = topics[conn.topic]
+            d["count"] += 1
+            d["first_ns"] = t_ns if d["first_ns"] is None else min(d["first_ns"], t_ns)
+            d["last_ns"] = t_ns if d["last_ns"] is None else max(d["last_ns"], t_ns)
+    from ruamel.yaml import YAML
+
+    meta = YAML(typ="safe").load((path / "metadata.yaml").read_text(encoding="utf8"))["rosbag2_bagfile_information"]
+    custom = meta.get("custom_data") or {}
+    files = [Path(f).name for f in meta.get("relative_file_paths", [])]
+    for d in topics.values():
+        if d["count"] >= 2 and d["last_ns"] > d["first_ns"]:
+            d["rate_hz"] = (d["count"] - 1) / ((d["last_ns"] - d["first_ns"]) * 1e-9)
+    firsts = [d["first_ns"] for d in topics.values() if d["first_ns"] is not None]
+    lasts = [d["last_ns"] for d in topics.values() if d["last_ns"] is not None]
+    start, end = (min(firsts), max(lasts)) if firsts else (None, None)
+    return {
+        "path": str(path),
+        "storage": "mcap",
+        "files": files,
+        "message_count": sum(d["count"] for d in topics.values()),
+        "start_ns": start,
+        "end_ns": end,
+        "duration_s": (end - start) * 1e-9 if firsts else 0.0,
+        "recovered": custom.get("hydroexo.recovered") == "true",
+        "topics": topics,
+    }
+
+
+def _fmt_s(t_ns, start):
+    return "-" if t_ns is None else f"{(t_ns - start) * 1e-9:.3f}"
+
+
+def format_info(info: dict) -> str:
+    """Human-readable table of :func:`bag_info`'s result (times in s from the bag start)."""
+    start = info["start_ns"] or 0
+    if info["start_ns"] is None:
+        when = "empty"
+    elif start > 10**18 // 2:  # ns since the epoch (wall clock), not sim time
+        when = datetime.fromtimestamp(start * 1e-9, tz=timezone.utc).isoformat(timespec="milliseconds")
+    else:
+        when = f"{start * 1e-9:.6f} s"
+    lines = [f"bag:      {info['path']}" + ("   (recovered after an unclean shutdown)" if info["recovered"] else ""),
+             f"storage:  {info['storage']}, files: {', '.join(info['files']) or '-'}",
+             f"messages: {info['message_count']}",
+             f"start:    {when}",
+             f"duration: {info['duration_s']:.3f} s",
+             ""]
+    w_topic = max([len("topic")] + [len(t) for t in info["topics"]])
+    w_type = max([len("type")] + [len(d["type"]) for d in info["topics"].values()])
+    lines.append(f"{'topic':<{w_topic}}  {'type':<{w_type}}  {'count':>8}  {'first [s]':>10}  "
+                 f"{'last [s]':>10}  {'rate [Hz]':>10}")
+    for topic, d in sorted(info["topics"].items()):
+        rate = "-" if d["rate_hz"] is None else f"{d['rate_hz']:.1f}"
+        lines.append(f"{topic:<{w_topic}}  {d['type']:<{w_type}}  {d['count']:>8}  "
+                     f"{_fmt_s(d['first_ns'], start):>10}  {_fmt_s(d['last_ns'], start):>10}  {rate:>10}")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------------
+# plot
+# ------------------------------------------------------------------------------------------
+
+def _stamp_s(msg) -> float:
+    s = msg.header.stamp
+    return s.sec + s.nanosec * 1e-9
+
+
+def _names(msg) -> list[str]:
+    n = list(getattr(msg, "name", []) or [])
+    return n if len(n) == 3 else list(_JOINTS)
+
+
+def _panel_wrench(ax, t, msgs):
+    import numpy as np
+
+    f = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.torque.z] for m in msgs])
+    ax.plot(t, f[:, 0], lw=1, label="F_x [N]")
+    ax.plot(t, f[:, 1], lw=1, label="F_y [N]")
+    ax.set_ylabel("force [N]")
+    ax2 = ax.twinx()
+    ax2.plot(t, f[:, 2], lw=1, color="tab:red", label="τ_z [N m]")
+    ax2.set_ylabel("torque τ_z [N m]")
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper right", fontsize=8)
+    ax.set_title("interaction wrench at the back plate (/hydroexo/wrench)", fontsize=9)
+
+
+def _panel_tracking(ax, t, msgs):
+    import numpy as np
+
+    e = np.array([np.asarray(m.tracking_error, dtype=float) for m in msgs])
+    for j, name in enumerate(_JOINTS):
+        ax.plot(t, e[:, j], lw=1, label=name)
+    ax.set_ylabel("tracking error [rad]")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title("joint tracking error q − q̂_m (/hydroexo/controller_state)", fontsize=9)
+
+
+def _panel_pressure(ax, t, msgs):
+    import numpy as np
+
+    names = _names(msgs[0])
+    p1 = np.array([np.asarray(m.p1, dtype=float) for m in msgs]) * 1e-6  # MPa
+    p2 = np.array([np.asarray(m.p2, dtype=float) for m in msgs]) * 1e-6  # MPa
+    for j, name in enumerate(names):
+        line, = ax.plot(t, p1[:, j], lw=1, label=f"p1 {name}")
+        ax.plot(t, p2[:, j], lw=1, ls="--", color=line.get_color(), label=f"p2 {name}")
+    ax.set_ylabel("pressure [MPa]")
+    ax.legend(loc="upper right", fontsize=7, ncol=3)
+    ax.set_title("chamber pressures, p1 solid, p2 dashed (/hydroexo/actuator_state)", fontsize=9)
+
+
+def _panel_valve(ax, t, msgs):
+    import numpy as np
+
+    names = _names(msgs[0])
+    u = np.array([np.asarray(m.u, dtype=float) for m in msgs])
+    for j, name in enumerate(names):
+        ax.plot(t, u[:, j], lw=1, label=name)
+    ax.set_ylabel("valve command u [V]")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title("servo-valve commands (/hydroexo/valve_command)", fontsize=9)
+
+
+_PANELS = (("wrench", _panel_wrench), ("tracking", _panel_tracking), ("pressure", _panel_pressure),
+           ("valve", _panel_valve))
+
+
+def plot_bag(path: Path, out: Path | None = None, time_base: str = "stamp") -> tuple[Path, list[str]]:
+    """Draw the four standard panels of a closed bag into a PNG.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Bag directory.
+    out : pathlib.Path, optional
+        PNG file to write (default: ``<path>.png`` next to the bag directory).
+    time_base : {'stamp', 'record'}
+        'stamp': time from ``header.stamp`` (the measurement time; falls back to 'record' if
+        the plotted messages carry no stamps); 'record': the bag timestamp.
+
+    Returns
+    -------
+    tuple[pathlib.Path, list[str]]
+        The PNG written and the notes (skipped panels, time base fallback).
+
+    Raises
+    ------
+    BagError
+        If the bag holds none of :data:`PLOT_TOPICS` with messages; as :func:`read_bag` otherwise.
+    ValueError
+        If ``time_base`` is not 'stamp' or 'record'.
+    """
+    if time_base not in ("stamp", "record"):
+        raise ValueError(f"time_base must be 'stamp' or 'record', got {time_base!r}")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    path = Path(path)
+    out = Path(out) if out is not None else path.parent / f"{path.name}.png"
+    data = read_bag(path)
+    notes, panels = [], []
+    for key, fn in _PANELS:
+        topic = PLOT_TOPICS[key]
+        if topic not in data:
+            notes.append(f"{topic} not in the bag: '{key}' panel skipped")
+        elif not data[topic]:
+            notes.append(f"{topic} has no messages: '{key}' panel skipped")
+        else:
+            panels.append((key, fn, data[topic]))
+    if not panels:
+        raise BagError(f"{path} has none of the plotted topics with messages: {sorted(PLOT_TOPICS.values())}")
+    if time_base == "stamp" and not all(any(_stamp_s(m) != 0.0 for _, m in msgs) for _, _, msgs in panels):
+        notes.append("some plotted topics carry no header.stamp: using the bag timestamps instead")
+        time_base = "record"
+    times = [np.array([_stamp_s(m) if time_base == "stamp" else t * 1e-9 for t, m in msgs]) for _, _, msgs in panels]
+    t0 = min(float(t.min()) for t in times)
+
+    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 2.7 * len(panels) + 0.6), sharex=True, squeeze=False)
+    for ax, (key, fn, msgs), t in zip(axes[:, 0], panels, times):
+        fn(ax, t - t0, [m for _, m in msgs])
+        ax.grid(True, alpha=0.3)
+    label = "header.stamp" if time_base == "stamp" else "bag time"
+    axes[-1, 0].set_xlabel(f"t [s] from the first message ({label})")
+    fig.suptitle(f"bag {path.name}", fontsize=10)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out, notes
+
+
+# ------------------------------------------------------------------------------------------
+# CLI
+# ------------------------------------------------------------------------------------------
+
+def _recover_if_needed(path: Path) -> None:
+    if needs_recovery(path):
+        rep = recover(path)
+        print(f"note: {path} was not closed cleanly (recorder crashed?); recovered {rep.message_count} "
+              f"messages in {rep.seconds:.2f} s, discarded a torn tail of {rep.dropped_bytes} bytes",
+              file=sys.stderr)
+
+
+def main(argv=None) -> int:
+    """Entry point; returns the exit code (0 ok, 2 error)."""
+    parser = argparse.ArgumentParser(prog="python -m hydroexo_control.bag", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    p_info = sub.add_parser("info", help="topics, counts, stamps, rates and duration of a bag")
+    p_info.add_argument("dir", type=Path, help="bag directory")
+    p_plot = sub.add_parser("plot", help="wrench, tracking error, pressures and valve commands vs time")
+    p_plot.add_argument("dir", type=Path, help="bag directory")
+    p_plot.add_argument("--out", type=Path, default=None, help="PNG to write (default: DIR.png)")
+    p_plot.add_argument("--time", choices=("stamp", "record"), default="stamp",
+                        help="time axis: header.stamp (default) or bag timestamp")
+    args = parser.parse_args(argv)
+    try:
+        _recover_if_needed(args.dir)
+        if args.cmd == "info":
+            print(format_info(bag_info(args.dir)))
+        else:
+            out, notes = plot_bag(args.dir, args.out, args.time)
+            for n in notes:
+                print(f"note: {n}", file=sys.stderr)
+            print(f"wrote {out}")
+    except (BagError, KeyError, OSError, ValueError) as exc:
+        msg = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+        print(f"error: {' '.join(msg.split())}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

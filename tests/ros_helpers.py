@@ -1,0 +1,61 @@
+"""Helpers for tests that start ROS 2 processes: own domain, loopback only, and cleanup by pid."""
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+_ids = itertools.count()
+
+
+def ros_env(tmp_path: Path) -> dict:
+    """Environment for one test: a domain id of its own (per process and test), loopback discovery."""
+    env = os.environ.copy()
+    env["ROS_DOMAIN_ID"] = str(100 + (os.getpid() * 7 + next(_ids)) % 100)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_LOG_DIR"] = str(tmp_path / "ros_log")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie is not alive
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+class Procs:
+    """Start processes; on exit end every one still running (SIGINT, then SIGKILL) and reap it."""
+
+    def __init__(self):
+        self.procs = []
+
+    def start(self, args, env, **kw):
+        p = subprocess.Popen([sys.executable, *args], env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True, **kw)
+        self.procs.append(p)
+        return p
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        for p in self.procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        t0 = time.monotonic()
+        for p in self.procs:
+            try:
+                p.wait(timeout=max(0.1, 10 - (time.monotonic() - t0)))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()

@@ -1,0 +1,74 @@
+"""A hardware stand-in that is not the simulator: an 'ideal valve' machine of its own.
+
+each joint a valve-driven velocity with a lag, τ q̈ + q̇ = G·u, constant chamber pressures, no
+interaction force. It meets the driver contract of the README (topics, types, units,
+stamps, lockstep handshake): publish sample k, wait for the ValveCommand stamped like it, integrate, go on.
+Prints one JSON line with what happened, then exits.
+"""
+import json
+import sys
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from hydroexo_msgs.msg import ActuatorState, ValveCommand
+from sensor_msgs.msg import JointState
+
+from hydroexo_control.ros import topics as T
+
+N = int(sys.argv[1]) if len(sys.argv) > 1 else 300
+DT_NS, GAIN, TAU = 1_000_000, 3.0, 0.05  # rad/s per V (about the real valves), velocity lag [s]
+
+
+def main():
+    rclpy.init()
+    node = rclpy.create_node("standin_driver")
+    q = np.array([-2.2, 0.3, -0.2])
+    got = {}
+    pubs = [node.create_publisher(t, n, T.QOS) for t, n in
+            ((JointState, T.JOINT_STATES), (ActuatorState, T.ACTUATOR_STATE), (WrenchStamped, T.WRENCH))]
+    node.create_subscription(ValveCommand, T.VALVE_COMMAND,
+                             lambda m: got.__setitem__(T.stamp_ns(m.header), np.array(m.u)), T.QOS)
+    t0 = time.monotonic()
+    while pubs[0].get_subscription_count() < 2 or node.count_publishers(T.VALVE_COMMAND) < 1:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if time.monotonic() - t0 > 30:
+            print(json.dumps({"error": "controller nodes not found"}))
+            return 1
+    time.sleep(0.5)
+    traj_err = []
+    qd = np.zeros(3)
+    for k in range(N):
+        ns = k * DT_NS
+        js = JointState(name=["hip", "knee", "ankle"])  # a driver may order joints its own way
+        js.header.stamp = T.to_stamp(ns)
+        js.position, js.velocity, js.effort = q[::-1].tolist(), qd[::-1].tolist(), [0.0] * 3
+        act = ActuatorState(name=["ankle", "knee", "hip"], p1=[2e7] * 3, p2=[2e7] * 3, load_force=[0.0] * 3,
+                            cylinder_displacement=[0.0] * 3)
+        act.header.stamp = T.to_stamp(ns)
+        wr = WrenchStamped()
+        wr.header.stamp, wr.header.frame_id = T.to_stamp(ns), T.WRENCH_FRAME
+        for p, m in zip(pubs, (js, act, wr)):
+            p.publish(m)
+        t_wait = time.monotonic()
+        while ns not in got:
+            rclpy.spin_once(node, timeout_sec=0.05)
+            if time.monotonic() - t_wait > 10:
+                print(json.dumps({"error": f"no command for sample {k}", "answered": len(got)}))
+                return 1
+        qd = qd + DT_NS * 1e-9 / TAU * (GAIN * got[ns] - qd)
+        q = q + DT_NS * 1e-9 * qd
+        x2d = np.array([-2.0, 0.5, 0.0]) + 0.2 * np.sin(np.pi / 2 * (ns * 1e-9) - np.pi / 2)
+        traj_err.append(np.abs(q - x2d).max())
+        if "-v" in sys.argv and k % 50 == 0:
+            print(k, np.round(q - x2d, 4), np.round(got[ns], 3), file=sys.stderr)
+    print(json.dumps({"samples": N, "answered": len(got), "stamps_match": sorted(got) == [k * DT_NS for k in range(N)],
+                      "max_error_rad": float(max(traj_err)), "final_error_rad": float(traj_err[-1])}), flush=True)
+    node.destroy_node()
+    rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

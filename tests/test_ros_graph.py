@@ -1,0 +1,109 @@
+"""The ROS 2 graph: lockstep equals the batch runner, clean shutdown, start-up failure, hardware stand-in."""
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from hydroexo_control.experiments import RunSpec, load_scenario, simulate
+from ros_helpers import ROOT, Procs, alive, ros_env
+
+
+KEYS = ("force_rms", "force_peak", "force_rms_last_period", "track_rms", "track_peak", "u_peak", "theta_q_final",
+        "theta_q_observer_final", "theta_f_final")
+
+
+def bringup(tmp_path, *args, timeout=150):
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "hydroexo_control.bringup", "--out", str(out), "--quiet", *args],
+                       env=ros_env(tmp_path), cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+    return r, out
+
+
+def _vals(v):
+    return np.array([np.nan if x is None else x for x in v], dtype=float)
+
+
+@pytest.mark.parametrize("scenario,high,low,duration", [("set3", "farc", "c3", 0.6), ("set1", "none", "c1", 0.4)])
+def test_lockstep_run_equals_the_batch_runner(tmp_path, scenario, high, low, duration):
+    r, out = bringup(tmp_path, "--scenario", scenario, "--high-level", high, "--low-level", low,
+                     "--duration", str(duration), "--no-record")
+    assert r.returncode == 0, r.stdout + r.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    got = summary["runs"][0]
+    sc = load_scenario(scenario).with_duration(duration)
+    want = simulate(sc, RunSpec(got["label"], None if high == "none" else high, low)).metrics
+    assert got["duration_s"] == pytest.approx(want["duration_s"])
+    for k in KEYS:
+        np.testing.assert_allclose(_vals(got[k]), _vals(want[k]), rtol=1e-6, atol=0, equal_nan=True, err_msg=k)
+    assert summary["samples"] == round(duration / 1e-3) + 1
+    # every node exited cleanly and none is left behind
+    for name, p in summary["processes"].items():
+        assert p["exit_code"] == 0, (name, p)
+        assert not alive(p["pid"]), name
+
+
+def test_a_node_that_fails_to_start_is_named(tmp_path):
+    base = yaml.safe_load((ROOT / "config/ros/hydroexo.yaml").read_text())
+    base["hydroexo_motion"] = {"ros__parameters": {"bogus_gain": 1.0}}
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(base))
+    r, out = bringup(tmp_path, "--params", str(bad), "--scenario", "set1", "--duration", "0.2", "--no-record",
+                     timeout=60)
+    assert r.returncode != 0
+    assert "hydroexo_motion" in r.stderr and "exited during start-up" in r.stderr
+    log = (out / "logs" / "hydroexo_motion.log").read_text()
+    assert "bogus_gain" in log and "unknown parameter" in log
+    summary = json.loads((out / "summary.json").read_text())
+    assert all(not alive(p["pid"]) for p in summary["processes"].values())
+
+
+def test_bad_common_parameter_is_rejected_before_anything_starts(tmp_path):
+    r, out = bringup(tmp_path, "--scenario", "set1", "--high-level", "farc", "--duration", "0.2", timeout=60)
+    assert r.returncode == 2
+    assert "high_level" in r.stderr and "Traceback" not in r.stderr
+    assert not (out / "logs").exists()
+
+
+def test_sigterm_stops_the_graph_cleanly_and_writes_the_summary(tmp_path):
+    out = tmp_path / "run"
+    env = ros_env(tmp_path)
+    with Procs() as procs:
+        p = procs.start(["-m", "hydroexo_control.bringup", "--out", str(out), "--quiet", "--scenario", "set3",
+                         "--duration", "30", "--no-record"], env)
+        t0 = time.monotonic()
+        while not (out / "logs").exists() or time.monotonic() - t0 < 6:
+            time.sleep(0.2)
+            assert time.monotonic() - t0 < 60
+        p.send_signal(signal.SIGTERM)
+        text, _ = p.communicate(timeout=60)
+    assert p.returncode == 130, text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is True and summary["stopped_by"] == "SIGTERM"
+    assert summary["samples"] > 0
+    assert all(not alive(q["pid"]) for q in summary["processes"].values())
+
+
+def test_controller_nodes_run_unchanged_against_a_standin_driver(tmp_path):
+    """Intent and motion nodes with a machine that is not the simulator (tests/standin_driver.py)."""
+    env = ros_env(tmp_path)
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
+        "scenario": "set1", "high_level": "none", "low_level": "c1", "mode": "lockstep"}}}))
+    with Procs() as procs:
+        nodes = [procs.start(["-m", mod, "--ros-args", "--params-file", str(params)], env)
+                 for mod in ("hydroexo_control.nodes.intent_node", "hydroexo_control.nodes.motion_node")]
+        driver = procs.start([str(ROOT / "tests" / "standin_driver.py"), "600"], env)
+        text, _ = driver.communicate(timeout=120)
+        for n in nodes:
+            n.send_signal(signal.SIGINT)
+        outs = [n.communicate(timeout=20)[0] for n in nodes]
+        codes = [n.returncode for n in nodes]
+    result = json.loads(text.strip().splitlines()[-1])
+    assert result.get("answered") == 600 and result["stamps_match"], result
+    assert result["max_error_rad"] < 0.01, result  # C1 drives the stand-in along x_2d
+    assert codes == [0, 0], outs
