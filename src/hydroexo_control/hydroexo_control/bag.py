@@ -18,6 +18,7 @@ still decodes as it was written.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from datetime import datetime, timezone
 from pathlib import Path
@@ -43,8 +44,40 @@ def _check_closed(path: Path) -> Path:
     return path
 
 
+@contextlib.contextmanager
+def _rosbags_errors(path: Path):
+    """Re-raise rosbags' reader/serde/type errors as :class:`BagError` naming the bag."""
+    from rosbags.rosbag2 import ReaderError
+    from rosbags.serde import SerdeError
+    from rosbags.typesys import TypesysError
+
+    try:
+        yield
+    except (ReaderError, SerdeError, TypesysError) as exc:
+        raise BagError(f"{path}: {exc}") from exc
+
+
 def _typestore_for(connections):
-    """Jazzy standard types plus every definition stored in the bag (hydroexo .msg files if absent)."""
+    """Jazzy standard types plus every definition stored in the bag (hydroexo .msg files if absent).
+
+    Cached per set of (type, definition) pairs: a monitor re-reading bags does not rebuild it.
+    """
+    key = tuple(sorted({(c.topic, c.msgtype, c.msgdef.format.name, c.msgdef.data) for c in connections}))
+    return _typestore_cached(key, tuple(connections))
+
+
+_TYPESTORES: dict = {}
+
+
+def _typestore_cached(key, connections):
+    if key not in _TYPESTORES:
+        if len(_TYPESTORES) > 16:
+            _TYPESTORES.clear()
+        _TYPESTORES[key] = _build_typestore(connections)
+    return _TYPESTORES[key]
+
+
+def _build_typestore(connections):
     from rosbags.interfaces import MessageDefinitionFormat
     from rosbags.typesys import get_types_from_msg, get_typestore
 
@@ -113,7 +146,7 @@ def read_bag(path: Path, topics=None) -> dict[str, list[tuple[int, object]]]:
     from rosbags.rosbag2 import Reader
 
     path = _check_closed(path)
-    with Reader(path) as reader:
+    with _rosbags_errors(path), Reader(path) as reader:
         conns = reader.connections
         if topics is not None:
             topics = list(topics)
@@ -149,7 +182,7 @@ def bag_info(path: Path) -> dict:
     from rosbags.rosbag2 import Reader
 
     path = _check_closed(path)
-    with Reader(path) as reader:
+    with _rosbags_errors(path), Reader(path) as reader:
         topics = {c.topic: {"type": c.msgtype, "count": 0, "first_ns": None, "last_ns": None, "rate_hz": None}
                   for c in reader.connections}
         for conn, t_ns, _ in reader.messages():
@@ -225,10 +258,19 @@ def _names(msg) -> list[str]:
     return n if len(n) == 3 else list(_JOINTS)
 
 
-def _panel_wrench(ax, t, msgs):
+def _stack(t, msgs, get):
+    """(times, (n, 3) array) of the samples whose field ``get(msg)`` has exactly 3 values."""
     import numpy as np
 
-    f = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.torque.z] for m in msgs])
+    rows = [(ti, np.asarray(get(m), dtype=float)) for ti, m in zip(t, msgs)]
+    rows = [(ti, r) for ti, r in rows if r.shape == (3,)]
+    if not rows:
+        return np.zeros(0), np.zeros((0, 3))
+    return np.array([ti for ti, _ in rows]), np.array([r for _, r in rows])
+
+
+def _panel_wrench(ax, t, msgs):
+    t, f = _stack(t, msgs, lambda m: [m.wrench.force.x, m.wrench.force.y, m.wrench.torque.z])
     ax.plot(t, f[:, 0], lw=1, label="F_x [N]")
     ax.plot(t, f[:, 1], lw=1, label="F_y [N]")
     ax.set_ylabel("force [N]")
@@ -242,9 +284,7 @@ def _panel_wrench(ax, t, msgs):
 
 
 def _panel_tracking(ax, t, msgs):
-    import numpy as np
-
-    e = np.array([np.asarray(m.tracking_error, dtype=float) for m in msgs])
+    t, e = _stack(t, msgs, lambda m: m.tracking_error)
     for j, name in enumerate(_JOINTS):
         ax.plot(t, e[:, j], lw=1, label=name)
     ax.set_ylabel("tracking error [rad]")
@@ -253,24 +293,21 @@ def _panel_tracking(ax, t, msgs):
 
 
 def _panel_pressure(ax, t, msgs):
-    import numpy as np
-
     names = _names(msgs[0])
-    p1 = np.array([np.asarray(m.p1, dtype=float) for m in msgs]) * 1e-6  # MPa
-    p2 = np.array([np.asarray(m.p2, dtype=float) for m in msgs]) * 1e-6  # MPa
+    t1, p1 = _stack(t, msgs, lambda m: m.p1)
+    t2, p2 = _stack(t, msgs, lambda m: m.p2)
+    p1, p2 = p1 * 1e-6, p2 * 1e-6  # Pa -> MPa
     for j, name in enumerate(names):
-        line, = ax.plot(t, p1[:, j], lw=1, label=f"p1 {name}")
-        ax.plot(t, p2[:, j], lw=1, ls="--", color=line.get_color(), label=f"p2 {name}")
+        line, = ax.plot(t1, p1[:, j], lw=1, label=f"p1 {name}")
+        ax.plot(t2, p2[:, j], lw=1, ls="--", color=line.get_color(), label=f"p2 {name}")
     ax.set_ylabel("pressure [MPa]")
     ax.legend(loc="upper right", fontsize=7, ncol=3)
     ax.set_title("chamber pressures, p1 solid, p2 dashed (/hydroexo/actuator_state)", fontsize=9)
 
 
 def _panel_valve(ax, t, msgs):
-    import numpy as np
-
     names = _names(msgs[0])
-    u = np.array([np.asarray(m.u, dtype=float) for m in msgs])
+    t, u = _stack(t, msgs, lambda m: m.u)
     for j, name in enumerate(names):
         ax.plot(t, u[:, j], lw=1, label=name)
     ax.set_ylabel("valve command u [V]")

@@ -161,7 +161,7 @@ class Graph:
             t0 = time.monotonic()
             while True:
                 for c in self.children.values():
-                    if c.poll() is not None and c.returncode != 0:
+                    if c.poll() is not None and c.returncode not in (0, 4):  # 4: plant fault (a result)
                         raise GraphError(f"node {c.name} exited during start-up (code {c.returncode}); "
                                          f"log {c.log_path}:\n{c.tail()}")
                 names = set(node.get_node_names())

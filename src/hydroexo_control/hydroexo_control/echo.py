@@ -2,10 +2,13 @@
 
 A small ``ros2 topic echo`` (ros2cli is not on PyPI): finds the topic's type in the ROS graph
 (waiting up to ``--timeout`` s for it to appear), subscribes with the project's QoS (reliable,
-volatile, keep last 10) and prints each message as YAML, built from the message's own
+volatile, keep last 10; best effort only if every publisher of the topic is best effort, which a
+reliable reader would not match) and prints each message as YAML, built from the message's own
 ``get_fields_and_field_types()``: nested messages indented, arrays of numbers, booleans and strings
-inline (``[a, b, c]``, floats as ``repr``), arrays of messages as YAML block lists, ``byte``/``char``
-values as integers, each message followed by ``---``.
+inline (``[a, b, c]``, floats as ``repr``, with ``.0`` added to a bare exponent mantissa,
+``1e-05`` -> ``1.0e-05``, so YAML 1.1 readers also see a float; NaN/inf as ``.nan``/``.inf``),
+arrays of messages as YAML block lists, ``byte``/``char`` values as integers, each message
+followed by ``---``.
 
 Exit codes: 0 after ``--count`` messages or on Ctrl-C / SIGTERM (no traceback); 1 if the topic does
 not appear within ``--timeout``, has several types, or its type cannot be imported; 2 for bad
@@ -60,7 +63,10 @@ def _scalar(v, ftype: str = "") -> str:
             return ".nan"
         if math.isinf(x):
             return ".inf" if x > 0 else "-.inf"
-        return repr(x)
+        r = repr(x)
+        if "e" in r and "." not in r:  # 1e-05 -> 1.0e-05: same float, and a float for YAML 1.1 too
+            r = r.replace("e", ".0e", 1)
+        return r
     return _yaml_str(str(v))
 
 
@@ -163,6 +169,13 @@ def _sigterm(signum, frame):
 
 def main(argv=None) -> int:
     """Entry point; returns the exit code (see module docstring)."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:  # Ctrl-C before rclpy was up (while importing)
+        return 0
+
+
+def _main(argv) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -216,7 +229,11 @@ def main(argv=None) -> int:
             sys.stdout.flush()
             received[0] += 1
 
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+        reliability = ReliabilityPolicy.RELIABLE
+        pubs = node.get_publishers_info_by_topic(topic)
+        if pubs and all(p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for p in pubs):
+            reliability = ReliabilityPolicy.BEST_EFFORT  # a reliable reader would match none of them
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=reliability,
                          durability=DurabilityPolicy.VOLATILE)
         node.create_subscription(cls, topic, on_message, qos)
         executor = SingleThreadedExecutor()

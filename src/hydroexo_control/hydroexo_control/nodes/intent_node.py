@@ -1,6 +1,6 @@
 """hydroexo_intent: the high level (FARC/FDRC, eqs. (7)–(12)) as a node.
 
-Subscribes to the three measurement topics, and for every complete sample publishes the motion
+Subscribes to joint states and the wrench, and for every complete sample publishes the motion
 intent (x_m, q_m = invkine(x_m), the force integral, θ̂_F) stamped like the sample. For a scenario
 whose trajectory drives the low level (Set1, high_level none) it publishes q_m = x_2d(t) instead.
 """
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
-from hydroexo_msgs.msg import ActuatorState, MotionIntent
+from hydroexo_msgs.msg import MotionIntent
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -32,9 +32,9 @@ class IntentNode(Node):
         self.intent = build_intent(self.run.scenario, self.run.spec, self.run.gains, self.run.nominal)
         self.finished, self.exit_code = False, 0
         self.active = False
-        self.sync = StampSynchronizer((T.JOINT_STATES, T.ACTUATOR_STATE, T.WRENCH))
+        self.sync = StampSynchronizer((T.JOINT_STATES, T.WRENCH))  # the high level needs no pressures
         self.pub = self.create_publisher(MotionIntent, T.MOTION_INTENT, T.QOS)
-        for typ, topic in ((JointState, T.JOINT_STATES), (ActuatorState, T.ACTUATOR_STATE), (WrenchStamped, T.WRENCH)):
+        for typ, topic in ((JointState, T.JOINT_STATES), (WrenchStamped, T.WRENCH)):
             self.create_subscription(typ, topic, lambda msg, topic=topic: self.on_message(topic, msg), T.QOS)
 
     def on_message(self, topic, msg):
@@ -43,7 +43,7 @@ class IntentNode(Node):
             return
         ns, msgs = done
         try:
-            meas = measurements_from_msgs(msgs[T.JOINT_STATES], msgs[T.ACTUATOR_STATE], msgs[T.WRENCH])
+            meas = measurements_from_msgs(msgs[T.JOINT_STATES], None, msgs[T.WRENCH])
         except MeasurementError as exc:
             self.get_logger().error(f"rejected sample at {ns * 1e-9:.3f} s: {exc}", throttle_duration_sec=1.0)
             return

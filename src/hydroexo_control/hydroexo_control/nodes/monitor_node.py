@@ -47,7 +47,10 @@ class MonitorNode(Node):
         self.run = resolve_run(self.p)
         self.finished, self.exit_code = False, 0
         self.samples: dict[int, dict] = {}
+        self.raw: list = []
         self.truth_seen = False
+        self.f_sq, self.f_n, self.last_t = np.zeros(3), 0, None
+        self.last_controller_state = None
         self.fault = ""
         self.final_stamp = None
         self.final_seen_at = None
@@ -69,38 +72,56 @@ class MonitorNode(Node):
 
     # ------------------------------------------------------------------ data
     def on_raw(self, topic: str, data: bytes):
+        """Record, and keep the bytes: messages are decoded in bulk at the end (a 1 kHz graph sends
+        ~7000 messages/s, and decoding them live would cost the monitor most of a core). Only the
+        wrench (running RMS), the plant truth (end of run) and diagnostics are decoded live."""
         if self.recorder is not None:
             self.recorder.write(topic, data, self.get_clock().now().nanoseconds)
-        msg = deserialize_message(data, _TYPES[topic])
-        if topic == T.DIAGNOSTICS:
+        if topic == T.WRENCH:
+            msg = deserialize_message(data, WrenchStamped)
+            f = (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z)
+            self.f_sq += np.square(f)
+            self.f_n += 1
+            self.last_t = T.stamp_ns(msg.header) * 1e-9
+        elif topic == T.PLANT_TRUTH:
+            msg = deserialize_message(data, PlantTruth)
+            self.truth_seen = True
+            if msg.fault:
+                self.fault = msg.fault_reason
+            if msg.finished and self.final_stamp is None:
+                self.final_stamp, self.final_seen_at = T.stamp_ns(msg.header), time.monotonic()
+        elif topic == T.DIAGNOSTICS:
+            msg = deserialize_message(data, DiagnosticArray)
             for st in msg.status:
                 if st.name == "hydroexo_plant":
                     self.plant_timing = {kv.key: _num(kv.value) for kv in st.values}
             return
-        ns = T.stamp_ns(msg.header)
-        slot = self.samples.setdefault(ns, {})
-        if topic == T.JOINT_STATES:
-            slot["q"] = np.array(msg.position)
-        elif topic == T.ACTUATOR_STATE:
-            slot["p1"], slot["p2"] = np.array(msg.p1), np.array(msg.p2)
-        elif topic == T.WRENCH:
-            slot["f"] = np.array([msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z])
-        elif topic == T.VALVE_COMMAND:
-            slot["u"] = np.array(msg.u)
-        elif topic == T.MOTION_INTENT:
-            slot["x_m"], slot["theta_f"] = np.array(msg.x_m), np.array(msg.theta_f)
         elif topic == T.CONTROLLER_STATE:
-            slot["q_ref"], slot["theta_q"], slot["theta_o"] = (np.array(msg.q_m_hat), np.array(msg.theta_q),
-                                                              np.array(msg.theta_q_observer))
-            self.saturation_count = msg.saturation_count
-        elif topic == T.PLANT_TRUTH:
-            self.truth_seen = True
-            if msg.fault:
-                self.fault = msg.fault_reason
-            else:
+            self.last_controller_state = data
+        self.raw.append((topic, data))
+
+    def ingest(self):
+        """Decode the buffered messages into per-stamp samples."""
+        raw, self.raw = self.raw, []
+        for topic, data in raw:
+            msg = deserialize_message(data, _TYPES[topic])
+            slot = self.samples.setdefault(T.stamp_ns(msg.header), {})
+            if topic == T.JOINT_STATES:
+                slot["q"] = np.array(msg.position)
+            elif topic == T.ACTUATOR_STATE:
+                slot["p1"], slot["p2"] = np.array(msg.p1), np.array(msg.p2)
+            elif topic == T.WRENCH:
+                slot["f"] = np.array([msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z])
+            elif topic == T.VALVE_COMMAND:
+                slot["u"] = np.array(msg.u)
+            elif topic == T.MOTION_INTENT:
+                slot["x_m"], slot["theta_f"] = np.array(msg.x_m), np.array(msg.theta_f)
+            elif topic == T.CONTROLLER_STATE:
+                slot["q_ref"], slot["theta_q"], slot["theta_o"] = (np.array(msg.q_m_hat), np.array(msg.theta_q),
+                                                                  np.array(msg.theta_q_observer))
+                self.saturation_count = msg.saturation_count
+            elif topic == T.PLANT_TRUTH and not msg.fault:
                 slot["x_h"], slot["x_e"] = np.array(msg.x_h), np.array(msg.x_e)
-            if msg.finished:
-                self.final_stamp, self.final_seen_at = ns, time.monotonic()
 
     def series(self) -> dict:
         keys = ("q", "p1", "p2", "f", "u", "q_ref", "theta_q", "theta_o", "x_h", "x_e")
@@ -121,32 +142,33 @@ class MonitorNode(Node):
 
     # ------------------------------------------------------------------ status and end
     def print_status(self):
-        s = self.series()
-        if s["t"].size == 0:
-            print("[monitor] waiting for the first complete sample ...", flush=True)
+        if self.f_n == 0:
+            print("[monitor] waiting for the first sample ...", flush=True)
             return
-        n_now, t_now = s["t"].size, time.monotonic()
+        n_now, t_now = self.f_n, time.monotonic()
         n_prev, t_prev = self._status_last
         self._status_last = (n_now, t_now)
         rate = (n_now - n_prev) / (t_now - t_prev) if t_now > t_prev else 0.0
-        f_rms = np.sqrt(np.mean(s["f"] ** 2, axis=0))
-        e_rms = np.sqrt(np.mean((s["q"] - s["q_ref"]) ** 2, axis=0))
-        print(f"[monitor] t = {s['t'][-1]:7.3f} s | F_rms = [{f_rms[0]:.3g} N, {f_rms[1]:.3g} N, {f_rms[2]:.3g} N m]"
-              f" | track_rms = [{e_rms[0]:.2e}, {e_rms[1]:.2e}, {e_rms[2]:.2e}] rad | {rate:6.0f} samples/s"
-              f" | faults: {self.fault or 'none'}", flush=True)
+        f_rms = np.sqrt(self.f_sq / self.f_n)
+        err = "-"
+        if self.last_controller_state is not None:
+            e = deserialize_message(self.last_controller_state, ControllerState).tracking_error
+            err = "[" + ", ".join(f"{x:.2e}" for x in e) + "] rad"
+        print(f"[monitor] t = {self.last_t:7.3f} s | F_rms = [{f_rms[0]:.3g} N, {f_rms[1]:.3g} N, {f_rms[2]:.3g} N m]"
+              f" | tracking error {err} | {rate:6.0f} samples/s | faults: {self.fault or 'none'}", flush=True)
 
     def check_final(self):
+        # lockstep: the motion node answers the last sample within milliseconds of the plant's report
         if self.final_stamp is None or self.finished:
             return
-        slot = self.samples.get(self.final_stamp, {})
-        complete = "u" in slot and "q_ref" in slot
-        if complete or self.fault or time.monotonic() - self.final_seen_at > 2.0:
+        if self.fault or time.monotonic() - self.final_seen_at > 0.5:
             self.finalize(interrupted=False)
 
     def finalize(self, interrupted: bool):
         if self.finished:
             return
         self.finished = True
+        self.ingest()
         s = self.series()
         low = self.run.spec.low_level
         theta_nom = nominal_theta_q(self.run.nominal) if low in ("c2", "c3") else None

@@ -39,8 +39,10 @@ def measurement_msgs(ns: int, meas: Measurements, torque, load_force, displaceme
     return js, act, wr
 
 
-def measurements_from_msgs(js: JointState, act: ActuatorState, wr: WrenchStamped) -> Measurements:
+def measurements_from_msgs(js: JointState, act: ActuatorState | None, wr: WrenchStamped) -> Measurements:
     """The controllers' Measurements from the three measurement messages of one stamp.
+
+    ``act`` may be None for a consumer that needs no pressures (the high level): p1, p2 are NaN then.
 
     Joints are taken in the message's name order when names are given (a driver may order them
     differently); a wrong length or a missing joint is a :class:`MeasurementError`.
@@ -57,8 +59,11 @@ def measurements_from_msgs(js: JointState, act: ActuatorState, wr: WrenchStamped
     q = _arr(np.asarray(js.position, float)[order], "joint_states.position")
     qd = _arr(np.asarray(js.velocity, float)[order], "joint_states.velocity")
     f = np.array([wr.wrench.force.x, wr.wrench.force.y, wr.wrench.torque.z])
-    return Measurements(stamp_ns(js.header) * 1e-9, q, qd, _arr(act.p1, "actuator_state.p1"),
-                        _arr(act.p2, "actuator_state.p2"), f)
+    if act is None:
+        p1 = p2 = np.full(3, np.nan)
+    else:
+        p1, p2 = _arr(act.p1, "actuator_state.p1"), _arr(act.p2, "actuator_state.p2")
+    return Measurements(stamp_ns(js.header) * 1e-9, q, qd, p1, p2, f)
 
 
 def intent_msg(ns: int, out) -> MotionIntent:
