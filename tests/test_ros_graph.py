@@ -107,3 +107,25 @@ def test_controller_nodes_run_unchanged_against_a_standin_driver(tmp_path):
     assert result.get("answered") == 600 and result["stamps_match"], result
     assert result["max_error_rad"] < 0.01, result  # C1 drives the stand-in along x_2d
     assert codes == [0, 0], outs
+
+
+def test_the_bag_holds_every_topic_with_one_message_per_sample(tmp_path):
+    from hydroexo_control.bag import bag_info, read_bag
+    from hydroexo_control.ros.topics import TOPICS
+
+    r, out = bringup(tmp_path, "--scenario", "set3", "--duration", "0.5")
+    assert r.returncode == 0, r.stdout + r.stderr
+    info = bag_info(out / "bag")
+    counts = {t: v["count"] for t, v in info["topics"].items()}
+    assert set(TOPICS) <= set(counts), counts
+    n = 501  # samples 0 .. 500 of a 0.5 s run at 1 kHz
+    for topic in TOPICS:
+        if topic.endswith("diagnostics"):
+            assert counts[topic] >= 1
+        else:
+            assert counts[topic] == n, (topic, counts[topic])
+    msgs = read_bag(out / "bag", topics=["/hydroexo/valve_command", "/hydroexo/joint_states"])
+    stamps = lambda topic: [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in msgs[topic]]  # noqa: E731
+    assert stamps("/hydroexo/valve_command") == stamps("/hydroexo/joint_states")  # each command answers its sample
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["bag"]["recovered"] is False and summary["bag"]["counts"] == counts

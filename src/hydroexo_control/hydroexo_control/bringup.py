@@ -80,7 +80,10 @@ def _params_file(args, out: Path) -> Path:
             common[key] = value
     if args.no_shank_load:
         common["shank_load"] = False
-    common["use_sim_time"] = common.get("mode", "lockstep") == "lockstep"
+    # The nodes react to stamped samples and never read the ROS clock; subscribing each of them to
+    # /clock would cost three message deliveries per sample. The plant still publishes /clock in
+    # lockstep, for tools that want simulated time.
+    common["use_sim_time"] = False
     mon = data.setdefault("hydroexo_monitor", {}).setdefault("ros__parameters", {})
     mon["summary_path"] = str(out / "summary.json")
     mon["record_dir"] = "" if args.no_record else str(args.record or out / "bag")
@@ -267,6 +270,9 @@ def main(argv=None) -> int:
         graph.stop()
         for s, h in old.items():
             signal.signal(s, h)
+    bag_dir = None if args.no_record else (args.record or out / "bag")
+    if bag_dir is not None and bag_dir.is_dir():
+        extra["bag"] = _finish_bag(bag_dir)
     summary = _merge_summary(out, graph, extra)
     runs = (summary or {}).get("runs") or []
     if runs and runs[0].get("label"):
@@ -275,6 +281,23 @@ def main(argv=None) -> int:
     if code == 3:
         print("[bringup] the plant reported a fault (see summary.json)", file=sys.stderr)
     return code
+
+
+def _finish_bag(bag_dir: Path) -> dict:
+    """Recover the bag if its recorder died before closing it; report path, counts and whether it was."""
+    from .bag import bag_info
+    from .recording import BagError, needs_recovery, recover
+
+    try:
+        recovered = needs_recovery(bag_dir)
+        if recovered:
+            recover(bag_dir)
+            print(f"[bringup] the bag was left unclosed; recovered {bag_dir}", file=sys.stderr)
+        info = bag_info(bag_dir)
+    except (BagError, OSError, ValueError) as exc:
+        return {"path": str(bag_dir), "error": str(exc)}
+    return {"path": str(bag_dir), "recovered": recovered,
+            "counts": {t: v["count"] for t, v in info["topics"].items()}, "duration_s": info["duration_s"]}
 
 
 def _validate(params: Path) -> None:

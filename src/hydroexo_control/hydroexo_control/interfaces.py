@@ -35,22 +35,33 @@ class MeasurementError(ValueError):
     """A measurement is not usable (non-finite, wrong size, out of physical range, time going back)."""
 
 
-def validate_measurements(m: Measurements, p_max: float, t_prev: float | None = None) -> None:
+def validate_measurements(m: Measurements, p_max: float, t_prev: float | None = None, model=None,
+                          pressures: bool = True) -> None:
     """Reject a sample a controller must not act on; the message names the field and the value.
 
-    ``p_max`` is the supply pressure [Pa]; pressures must lie in [0, p_max].
+    ``p_max`` is the supply pressure [Pa]; pressures must lie in [0, p_max] (skipped if not
+    ``pressures``). With ``model`` (an ExoModel) the posture must be in the workspace: knee flexed,
+    0 < q2 < π, and every cylinder on the working side of its dead point (moment arm > 0).
     """
     if not np.isfinite(m.t):
         raise MeasurementError(f"stamp is not finite: {m.t!r}")
     if t_prev is not None and m.t < t_prev:
         raise MeasurementError(f"stamp went backwards: {m.t:.6f} s after {t_prev:.6f} s")
-    for name in ("q", "qd", "p1", "p2", "f_hm"):
+    for name in ("q", "qd", "p1", "p2", "f_hm") if pressures else ("q", "qd", "f_hm"):
         a = np.asarray(getattr(m, name))
         if a.shape != (3,):
             raise MeasurementError(f"{name} must have 3 elements, got shape {a.shape}")
         if not np.all(np.isfinite(a)):
             raise MeasurementError(f"{name} is not finite: {a.tolist()}")
-    for name in ("p1", "p2"):
+    for name in ("p1", "p2") if pressures else ():
         a = np.asarray(getattr(m, name))
         if np.any(a < 0.0) or np.any(a > p_max):
             raise MeasurementError(f"{name} outside [0, {p_max:g}] Pa: {a.tolist()}")
+    if model is not None:
+        q = np.asarray(m.q)
+        if not 0.0 < q[1] < np.pi:
+            raise MeasurementError(f"posture outside the workspace: knee q2 = {q[1]:.4f} rad not in (0, π)")
+        h = model.moment_arm(q)
+        if np.any(h <= 0.0):
+            raise MeasurementError(f"posture outside the workspace: cylinder {int(np.argmin(h))} past its dead point "
+                                   f"(q = {q.tolist()})")

@@ -39,6 +39,8 @@ SCHEMA = COMMON | {
     "command_timeout_s": Field("float", "lockstep: fault if no command arrives for this long [s]", gt=0.0,
                                default=10.0),
     "publish_truth": Field("bool", "publish /hydroexo/plant_truth (simulation ground truth)", default=True),
+    "stale_command_s": Field("float", "realtime: apply 0 V (valves closed) when the last command is older [s]",
+                             gt=0.0, default=0.005),
 }
 
 
@@ -62,6 +64,9 @@ class PlantNode(Node):
         self.create_subscription(ValveCommand, T.VALVE_COMMAND, self.on_command, T.QOS)
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.u = np.zeros(3)
+        self.u_at = None
+        self.stale, self.stale_ticks = False, 0
+        self.published = 0
         self.waiting_since = None
         self.pending_ns = None
         # realtime bookkeeping: stamp -> wall time of publication; latencies of answered commands
@@ -129,6 +134,7 @@ class PlantNode(Node):
         self.pub_js.publish(js)
         self.pub_act.publish(act)
         self.pub_wr.publish(wr)
+        self.published += 1
 
     def on_command(self, msg: ValveCommand):
         ns = T.stamp_ns(msg.header)
@@ -145,6 +151,7 @@ class PlantNode(Node):
                 if lat > self.run.gains.dt:
                     self.late += 1
             self.u = u
+            self.u_at = time.monotonic()
             return
         if ns != self.pending_ns or self.finished:
             return  # an old or duplicate answer
@@ -165,6 +172,16 @@ class PlantNode(Node):
     def realtime_tick(self):
         if self.finished:
             return
+        if self.u_at is not None and time.monotonic() - self.u_at > self.p["stale_command_s"]:
+            if not self.stale:
+                self.get_logger().warning(f"valve command stale (> {self.p['stale_command_s'] * 1e3:g} ms): "
+                                          f"applying 0 V until commands resume")
+            self.stale = True
+            self.stale_ticks += 1
+            self.u = np.zeros(3)
+        elif self.stale:
+            self.stale = False
+            self.get_logger().info("valve commands resumed")
         self.step(self.u)
 
     def watchdog(self):
@@ -190,11 +207,11 @@ class PlantNode(Node):
 
     def timing(self) -> dict:
         wall = (time.monotonic() - self.t_start) if self.t_start else 0.0
-        out = {"mode": self.run.mode, "steps": self.k, "wall_s": wall,
+        out = {"mode": self.run.mode, "steps": self.k, "samples_published": self.published, "wall_s": wall,
                "rate_hz": self.k / wall if wall > 0 else 0.0}
         if self.run.mode == "realtime":
             lat = np.array(self.latencies) * 1e3
-            out.update(commands_received=int(lat.size), late=self.late,
+            out.update(commands_received=int(lat.size), late=self.late, stale_ticks=self.stale_ticks,
                        missing=max(0, self.k - int(lat.size)),
                        latency_ms_p50=float(np.percentile(lat, 50)) if lat.size else None,
                        latency_ms_p99=float(np.percentile(lat, 99)) if lat.size else None,
@@ -214,7 +231,7 @@ class PlantNode(Node):
         self.pub_diag.publish(arr)
 
     def close(self):
-        """Nothing to release: the plant holds no files or devices."""
+        self.get_logger().info(f"published {self.published} samples")
 
 
 def main(args=None) -> int:

@@ -3,24 +3,34 @@
 Subscribes to joint states and the wrench, and for every complete sample publishes the motion
 intent (x_m, q_m = invkine(x_m), the force integral, θ̂_F) stamped like the sample. For a scenario
 whose trajectory drives the low level (Set1, high_level none) it publishes q_m = x_2d(t) instead.
+
+Safety: an unusable sample (non-finite, wrong length, stamp going backwards, posture outside the
+workspace) is not integrated; the last good intent is held (re-published under the new stamp, so
+the motion node — which rejects the same sample itself — is never left waiting) and the fault is
+logged once and reported on /hydroexo/diagnostics until ``~/clear_fault`` (std_srvs/Trigger).
 """
 from __future__ import annotations
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
 from hydroexo_msgs.msg import MotionIntent
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from std_srvs.srv import Trigger
+
 from ..controllers.intent import IntentOutput
 from ..experiments.runner import build_intent
-from ..interfaces import MeasurementError
+from ..interfaces import MeasurementError, validate_measurements
 from ..model import WorkspaceError
 from ..ros import topics as T
 from ..ros.conversions import intent_msg, measurements_from_msgs
 from ..ros.params import COMMON, read_node_parameters
 from ..ros.run_config import resolve_run
 from ..ros.runtime import run_node
+from ..ros.safety import FaultLatch, diagnostics
 from ..ros.sync import StampSynchronizer
 
 
@@ -34,6 +44,13 @@ class IntentNode(Node):
         self.active = False
         self.sync = StampSynchronizer((T.JOINT_STATES, T.WRENCH))  # the high level needs no pressures
         self.pub = self.create_publisher(MotionIntent, T.MOTION_INTENT, T.QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS)
+        self.latch = FaultLatch(self.get_logger())
+        self.last_out = None
+        self.last_ns = None
+        self.published = 0
+        self.create_service(Trigger, "~/clear_fault", self.on_clear)
+        self.create_timer(0.5, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         for typ, topic in ((JointState, T.JOINT_STATES), (WrenchStamped, T.WRENCH)):
             self.create_subscription(typ, topic, lambda msg, topic=topic: self.on_message(topic, msg), T.QOS)
 
@@ -42,12 +59,16 @@ class IntentNode(Node):
         if done is None:
             return
         ns, msgs = done
+        model = self.run.nominal
         try:
             meas = measurements_from_msgs(msgs[T.JOINT_STATES], None, msgs[T.WRENCH])
+            prev = self.last_ns * 1e-9 if self.last_ns is not None else None
+            validate_measurements(meas, model.params.Ps, prev, model, pressures=False)
         except MeasurementError as exc:
-            self.get_logger().error(f"rejected sample at {ns * 1e-9:.3f} s: {exc}", throttle_duration_sec=1.0)
+            self.latch.trip(f"rejected sample: {exc}", ns * 1e-9)
+            self.hold(ns)
             return
-        model = self.run.nominal
+        self.last_ns = ns
         if self.intent is None:  # the scenario's trajectory is the motion intent (Set1)
             q_m = self.run.scenario.trajectory(meas.t)
             z = np.zeros(3)
@@ -59,12 +80,32 @@ class IntentNode(Node):
             try:
                 out = self.intent.update(meas.t, meas)
             except WorkspaceError as exc:
-                self.get_logger().error(f"intent outside the workspace: {exc}", throttle_duration_sec=1.0)
+                self.latch.trip(f"intent outside the workspace: {exc}", ns * 1e-9)
+                self.hold(ns)
                 return
+        self.last_out = out
         self.pub.publish(intent_msg(ns, out))
+        self.published += 1
+
+    def hold(self, ns: int):
+        """Re-publish the last good intent under stamp ``ns`` (nothing before the first good one)."""
+        if self.last_out is not None:
+            self.pub.publish(intent_msg(ns, self.last_out))
+            self.published += 1
+
+    def on_clear(self, _request, response):
+        old = self.latch.clear()
+        response.success, response.message = True, (f"cleared: {old}" if old else "no fault was latched")
+        return response
+
+    def publish_diagnostics(self):
+        level = DiagnosticStatus.ERROR if self.latch.active else DiagnosticStatus.OK
+        self.pub_diag.publish(diagnostics(self.get_clock().now().to_msg(), "hydroexo_intent", "controller", level,
+                                          self.latch.reason or "ok", {"intents": self.published,
+                                                                      "faults": self.latch.count}))
 
     def close(self):
-        """Nothing to release."""
+        self.get_logger().info(f"published {self.published} motion intents")
 
 
 def main(args=None) -> int:

@@ -2,65 +2,161 @@
 
 For every sample with all of joint states, actuator state, wrench and motion intent, it publishes
 the valve command and the controller state, stamped like the sample.
+
+Safety: a sample that is not usable (non-finite, wrong length, pressure outside [0, P_s], posture
+outside the workspace, stamp going backwards) latches a fault. While latched, every sample is
+answered with the safe command — u = 0 V, zero valve flow, the cylinders lock — flagged
+``safe_state``; the fault is logged once and reported on /hydroexo/diagnostics and in the controller
+state. ``ros2 service call /hydroexo_motion/clear_fault std_srvs/srv/Trigger`` (or
+:func:`hydroexo_control.ros.safety` users' own client) clears it; the controller then re-activates
+on the next good sample. In realtime mode a watchdog also commands the safe state when the motion
+intent goes stale while measurements still arrive.
 """
 from __future__ import annotations
 
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, ValveCommand
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
+from ..config import Field
 from ..controllers import ArcController
 from ..controllers.cascade import MotionController
-from ..interfaces import MeasurementError
+from ..interfaces import MeasurementError, validate_measurements
 from ..ros import topics as T
 from ..ros.conversions import controller_state_msg, measurements_from_msgs, q_m_from_intent, valve_command_msg
 from ..ros.params import COMMON, read_node_parameters
 from ..ros.run_config import resolve_run
 from ..ros.runtime import run_node
+from ..ros.safety import FaultLatch, diagnostics
 from ..ros.sync import StampSynchronizer
+
+SCHEMA = COMMON | {
+    "intent_timeout_s": Field("float", "safe state if measurements arrive but no intent for this long [s] "
+                              "(realtime: a few periods; lockstep: wall time)", gt=0.0, default=0.005),
+    "lockstep_intent_timeout_s": Field("float", "the same in lockstep mode [s] (wall clock)", gt=0.0, default=1.0),
+}
+_ZERO = np.zeros(3)
 
 
 class MotionNode(Node):
     def __init__(self):
         super().__init__("hydroexo_motion", automatically_declare_parameters_from_overrides=True)
-        self.p = read_node_parameters(self, COMMON)
+        self.p = read_node_parameters(self, SCHEMA)
         self.run = resolve_run(self.p)
         self.motion = MotionController(self.run.spec.low_level, self.run.nominal, self.run.gains)
         self.finished, self.exit_code = False, 0
         self.active = False
         self.sequence = 0
+        self.safe_commands = 0
+        self.published = 0
+        self.last_ns = None
+        self.last_safe_ns = None
+        self.latch = FaultLatch(self.get_logger())
         topics = (T.JOINT_STATES, T.ACTUATOR_STATE, T.WRENCH, T.MOTION_INTENT)
         self.sync = StampSynchronizer(topics)
         self.pub_cmd = self.create_publisher(ValveCommand, T.VALVE_COMMAND, T.QOS)
         self.pub_state = self.create_publisher(ControllerState, T.CONTROLLER_STATE, T.QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS)
         for typ, topic in zip((JointState, ActuatorState, WrenchStamped, MotionIntent), topics):
             self.create_subscription(typ, topic, lambda msg, topic=topic: self.on_message(topic, msg), T.QOS)
+        self.create_service(Trigger, "~/clear_fault", self.on_clear)
+        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.timeout = self.p["intent_timeout_s"] if self.run.mode == "realtime" else self.p["lockstep_intent_timeout_s"]
+        self.waiting: dict[int, float] = {}   # measurement stamps still waiting for their intent
+        self.create_timer(min(self.timeout / 2, 0.1), self.watchdog, clock=self.wall)
+        self.create_timer(0.5, self.publish_diagnostics, clock=self.wall)
 
+    # ------------------------------------------------------------------ samples
     def on_message(self, topic, msg):
-        done = self.sync.add(topic, T.stamp_ns(msg.header), msg)
+        ns = T.stamp_ns(msg.header)
+        if self.latch.active:  # latched: answer every new sample at once, whatever else arrives
+            if topic == T.JOINT_STATES and (self.last_safe_ns is None or ns > self.last_safe_ns):
+                self.safe(ns)
+            return
+        if topic == T.JOINT_STATES and ns not in self.waiting:
+            self.waiting[ns] = time.monotonic()
+        done = self.sync.add(topic, ns, msg)
         if done is None:
             return
         ns, msgs = done
+        self.waiting = {s: t for s, t in self.waiting.items() if s > ns}
         try:
             meas = measurements_from_msgs(msgs[T.JOINT_STATES], msgs[T.ACTUATOR_STATE], msgs[T.WRENCH])
             q_m = q_m_from_intent(msgs[T.MOTION_INTENT])
+            prev = self.last_ns * 1e-9 if self.last_ns is not None else None
+            validate_measurements(meas, self.run.nominal.params.Ps, prev, self.run.nominal)
+            if not np.all(np.isfinite(q_m)):
+                raise MeasurementError(f"motion intent q_m is not finite: {q_m.tolist()}")
         except MeasurementError as exc:
-            self.get_logger().error(f"rejected sample at {ns * 1e-9:.3f} s: {exc}", throttle_duration_sec=1.0)
+            self.latch.trip(f"rejected sample: {exc}", ns * 1e-9)
+            self.safe(ns)
             return
-        if not self.active:  # activate on the first sample: differentiator at q_m(0), observer at q(0)
+        self.last_ns = ns
+        if not self.active:  # activate: differentiator at q_m(0), observer at q(0), estimates nominal
             self.motion.reset(meas, q_m)
             self.active = True
         cmd = self.motion.update(meas.t, meas, q_m)
         low = self.motion.low_level
         self.sequence += 1
         self.pub_cmd.publish(valve_command_msg(ns, cmd.u, cmd.low_level.saturated, self.sequence))
+        self.published += 1
         arc = isinstance(low, ArcController)
         self.pub_state.publish(controller_state_msg(ns, self.motion.kind, cmd, low.theta if arc else None,
                                                     low.theta_o if arc else None, low.saturation_count))
 
+    def safe(self, ns: int):
+        """Answer sample ``ns`` with zero valve flow, flagged safe_state."""
+        self.sequence += 1
+        self.safe_commands += 1
+        self.last_safe_ns = ns
+        self.active = False  # re-activate (reset) on the first good sample after a clear
+        self.pub_cmd.publish(valve_command_msg(ns, _ZERO, [False] * 3, self.sequence, safe_state=True))
+        self.published += 1
+        st = ControllerState(low_level=self.motion.kind, fault=True, fault_reason=self.latch.reason)
+        st.header.stamp = T.to_stamp(ns)
+        nan = [float("nan")] * 3
+        st.q_m_hat = st.qd_m_hat = st.tracking_error = st.observer_velocity = st.z3 = st.z4 = \
+            st.load_force_desired = nan
+        st.theta_q = st.theta_q_observer = [float("nan")] * 17
+        self.pub_state.publish(st)
+
+    def watchdog(self):
+        """Measurements without a motion intent for too long: the intent is stale -> safe state."""
+        now = time.monotonic()
+        stale = [s for s, t in self.waiting.items() if now - t > self.timeout]
+        if not stale:
+            return
+        ns = max(stale)
+        self.latch.trip(f"motion intent stale: none for the sample at {ns * 1e-9:.3f} s within "
+                        f"{self.timeout * 1e3:g} ms", ns * 1e-9)
+        self.waiting = {s: t for s, t in self.waiting.items() if s > ns}
+        self.safe(ns)
+
+    def on_clear(self, _request, response):
+        old = self.latch.clear()
+        self.sync = StampSynchronizer(self.sync.topics)  # start from fresh samples
+        self.waiting = {}
+        response.success = True
+        response.message = f"cleared: {old}" if old else "no fault was latched"
+        self.publish_diagnostics()
+        return response
+
+    def publish_diagnostics(self):
+        level = DiagnosticStatus.ERROR if self.latch.active else DiagnosticStatus.OK
+        values = {"low_level": self.motion.kind, "commands": self.published, "safe_commands": self.safe_commands,
+                  "faults": self.latch.count, "saturation_count": getattr(self.motion.low_level, "saturation_count", 0)}
+        self.pub_diag.publish(diagnostics(self.get_clock().now().to_msg(), "hydroexo_motion", "controller", level,
+                                          self.latch.reason or "ok", values))
+
     def close(self):
-        """Nothing to release."""
+        self.get_logger().info(f"published {self.published} valve commands ({self.safe_commands} safe)")
 
 
 def main(args=None) -> int:
