@@ -1,0 +1,260 @@
+"""Faults: bad measurements, stale data, dying nodes, plant faults — each with its expected behaviour."""
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from hydroexo_msgs.msg import ActuatorState, MotionIntent, ValveCommand
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from hydroexo_control.ros import topics as T
+from ros_helpers import ROOT, Procs, alive, ros_env
+
+Q0 = [-2.2, 0.3, -0.2]
+
+
+class Harness:
+    """An in-process node that plays a driver + intent and collects what the motion node answers."""
+
+    def __init__(self, env):
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=int(env["ROS_DOMAIN_ID"]))
+        self.node = rclpy.create_node("safety_harness", context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.pubs = {t: self.node.create_publisher(c, t, T.QOS) for t, c in
+                     ((T.JOINT_STATES, JointState), (T.ACTUATOR_STATE, ActuatorState), (T.WRENCH, WrenchStamped),
+                      (T.MOTION_INTENT, MotionIntent))}
+        self.commands, self.diag = {}, []
+        self.node.create_subscription(ValveCommand, T.VALVE_COMMAND,
+                                      lambda m: self.commands.__setitem__(T.stamp_ns(m.header), m), T.QOS)
+        self.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, lambda m: self.diag.extend(m.status), T.QOS)
+        self.node.create_subscription(JointState, T.JOINT_STATES, lambda m: None, T.QOS)  # counts as a listener
+
+    def spin_until(self, cond, timeout=30.0):
+        t0 = time.monotonic()
+        while not cond():
+            self.ex.spin_once(timeout_sec=0.05)
+            assert time.monotonic() - t0 < timeout, "condition not met in time"
+
+    def sample(self, k, q=Q0, p1=2e7, n_pos=3, stamp_ns=None):
+        ns = k * 1_000_000 if stamp_ns is None else stamp_ns
+        st = T.to_stamp(ns)
+        js = JointState(name=["ankle", "knee", "hip"][:n_pos], position=list(q)[:n_pos], velocity=[0.0] * n_pos,
+                        effort=[0.0] * n_pos)
+        js.header.stamp = st
+        act = ActuatorState(name=["ankle", "knee", "hip"], p1=[p1] * 3, p2=[2e7] * 3, load_force=[0.0] * 3,
+                            cylinder_displacement=[0.0] * 3)
+        act.header.stamp = st
+        wr = WrenchStamped()
+        wr.header.stamp = st
+        it = MotionIntent(x_m=[0.0] * 3, q_m=list(Q0), force_integral=[0.0] * 3, theta_f=[0.0] * 6, z1=[0.0] * 3)
+        it.header.stamp = st
+        for topic, msg in ((T.JOINT_STATES, js), (T.ACTUATOR_STATE, act), (T.WRENCH, wr), (T.MOTION_INTENT, it)):
+            self.pubs[topic].publish(msg)
+        self.spin_until(lambda: ns in self.commands)
+        return self.commands[ns]
+
+    def clear(self):
+        cli = self.node.create_client(Trigger, "/hydroexo_motion/clear_fault")
+        assert cli.wait_for_service(timeout_sec=20)
+        fut = cli.call_async(Trigger.Request())
+        self.spin_until(fut.done)
+        return fut.result()
+
+    def close(self):
+        self.ex.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+def test_bad_measurements_latch_the_safe_state_until_cleared(tmp_path):
+    env = ros_env(tmp_path)
+    params = tmp_path / "p.yaml"
+    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario": "set1", "high_level": "none",
+                                                                   "low_level": "c2"}}}))
+    with Procs() as procs:
+        motion = procs.start(["-m", "hydroexo_control.nodes.motion_node", "--ros-args", "--params-file", str(params)],
+                             env)
+        h = Harness(env)
+        try:
+            h.spin_until(lambda: h.pubs[T.JOINT_STATES].get_subscription_count() >= 1
+                         and h.node.count_publishers(T.VALVE_COMMAND) >= 1)
+            time.sleep(0.5)
+            good = [h.sample(k) for k in range(5)]
+            assert not any(c.safe_state for c in good)
+            bad = h.sample(5, q=[np.nan, 0.3, -0.2])                   # NaN
+            assert bad.safe_state and list(bad.u) == [0.0, 0.0, 0.0]
+            held = [h.sample(k) for k in range(6, 9)]                  # good data, still latched
+            assert all(c.safe_state and list(c.u) == [0.0] * 3 for c in held)
+            h.spin_until(lambda: any(s.name == "hydroexo_motion" and s.level == b"\x02" and "not finite" in s.message
+                                     for s in h.diag))
+            assert "not finite" in h.clear().message
+            assert not h.sample(9).safe_state                          # re-activated
+            cases = [dict(p1=6e7), dict(n_pos=2), dict(q=[-2.2, -0.1, -0.2]), dict(stamp_ns=1)]  # range, length,
+            k = 10                                                                              # workspace, stamp
+            for case in cases:
+                assert not h.sample(k).safe_state
+                assert h.sample(k + 1, **case).safe_state, case
+                h.clear()
+                k += 2
+        finally:
+            h.close()
+        motion.send_signal(signal.SIGINT)
+        out, _ = motion.communicate(timeout=20)
+    assert motion.returncode == 0, out  # the node never died
+    assert out.count("FAULT") == 5, out  # each fault logged once (no flood), 1 + 4 cases
+    assert "Traceback" not in out
+
+
+def test_stale_intent_makes_the_motion_node_command_zero_flow(tmp_path):
+    """A relay stops forwarding the motion intent at t = 0.3 s; the lockstep graph goes on with safe commands."""
+    env = ros_env(tmp_path)
+    params = tmp_path / "p.yaml"
+    params.write_text(yaml.safe_dump({
+        "/**": {"ros__parameters": {"scenario": "set3", "duration_s": 0.6}},
+        "hydroexo_plant": {"ros__parameters": {"min_subscribers": 3}},
+        "hydroexo_motion": {"ros__parameters": {"lockstep_intent_timeout_s": 0.2}}}))
+    with Procs() as procs:
+        args = ["--ros-args", "--params-file", str(params)]
+        h = Harness(env)
+        try:
+            procs.start(["-m", "hydroexo_control.nodes.intent_node", *args, "-r",
+                         "/hydroexo/motion_intent:=/relay/motion_intent"], env)
+            procs.start([str(ROOT / "tests" / "relay_node.py"), "/relay/motion_intent", "/hydroexo/motion_intent",
+                         "300000000"], env)
+            motion = procs.start(["-m", "hydroexo_control.nodes.motion_node", *args], env)
+            plant = procs.start(["-m", "hydroexo_sim.plant_node", *args], env)
+            h.spin_until(lambda: plant.poll() is not None, 120)  # collect while it runs
+            h.spin_until(lambda: any(s.name == "hydroexo_motion" and "stale" in s.message for s in h.diag), 10)
+            for _ in range(20):
+                h.ex.spin_once(timeout_sec=0.05)
+        finally:
+            h.close()
+        motion.send_signal(signal.SIGINT)
+        out, _ = motion.communicate(timeout=20)
+    cmds = h.commands
+    assert plant.returncode == 0 and len(cmds) == 601  # every sample answered, the run completed
+    before = [c for ns, c in cmds.items() if ns < 300_000_000]
+    after = [c for ns, c in cmds.items() if ns > 300_000_000]
+    assert not any(c.safe_state for c in before)
+    assert after and all(c.safe_state and list(c.u) == [0.0] * 3 for c in after)
+    assert out.count("FAULT") == 1 and "motion intent stale" in out
+
+
+def test_realtime_plant_closes_the_valves_when_commands_stop(tmp_path):
+    """A fake controller answers for 0.3 s, then stops: the realtime plant applies 0 V and reports it."""
+    env = ros_env(tmp_path)
+    params = tmp_path / "p.yaml"
+    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario": "set3", "duration_s": 1.0,
+                                                                   "mode": "realtime"}},
+                                      "hydroexo_plant": {"ros__parameters": {"min_subscribers": 2}}}))
+    with Procs() as procs:
+        h = Harness(env)
+        pub = h.node.create_publisher(ValveCommand, T.VALVE_COMMAND, T.QOS)
+        answered = []
+
+        def answer(m):
+            if len(answered) < 300:
+                cmd = ValveCommand(name=["ankle", "knee", "hip"], u=[0.0] * 3, saturated=[False] * 3)
+                cmd.header = m.header
+                pub.publish(cmd)
+                answered.append(1)
+
+        h.node.create_subscription(JointState, T.JOINT_STATES, answer, T.QOS)
+        try:
+            plant = procs.start(["-m", "hydroexo_sim.plant_node", "--ros-args", "--params-file", str(params)], env)
+            h.spin_until(lambda: plant.poll() is not None, 60)
+            for _ in range(10):
+                h.ex.spin_once(timeout_sec=0.05)
+        finally:
+            h.close()
+        out, _ = plant.communicate(timeout=20)
+    assert plant.returncode in (0, 4), out
+    assert "valve command stale" in out and out.count("valve command stale") == 1
+    final = [s for s in h.diag if s.name == "hydroexo_plant" and any(kv.key == "final" and kv.value == "True"
+                                                                     for kv in s.values)]
+    stale = {kv.key: kv.value for kv in final[-1].values}["stale_ticks"]
+    assert int(stale) > 100
+
+
+def _bringup(tmp_path, args, env):
+    out = tmp_path / "run"
+    return out, [sys.executable, "-m", "hydroexo_control.bringup", "--out", str(out), "--quiet", *args]
+
+
+def _published(log_text: str, what: str) -> int:
+    import re
+
+    m = re.search(rf"published (\d+) {what}", log_text)
+    assert m, log_text[-2000:]
+    return int(m.group(1))
+
+
+@pytest.mark.parametrize("victim", ["hydroexo_motion", "hydroexo_monitor"])
+def test_a_killed_node_stops_the_graph_and_the_bag_keeps_what_was_recorded(tmp_path, victim):
+    from hydroexo_control.bag import bag_info
+
+    env = ros_env(tmp_path)
+    out, cmd = _bringup(tmp_path, ["--scenario", "set3", "--duration", "60"], env)
+    with Procs() as procs:
+        p = procs.start(cmd[1:], env)
+        t0 = time.monotonic()
+        while not (out / "params.yaml").exists() or time.monotonic() - t0 < 5:
+            time.sleep(0.1)
+            assert time.monotonic() - t0 < 60
+        pid = None
+        mod = "monitor_node" if victim == "hydroexo_monitor" else "motion_node"
+        for proc in Path("/proc").iterdir():
+            try:
+                cmdline = (proc / "cmdline").read_bytes().decode(errors="replace").replace("\0", " ")
+            except OSError:
+                continue
+            if proc.name.isdigit() and mod in cmdline and str(out) in cmdline:
+                pid = int(proc.name)
+        assert pid is not None
+        subprocess.run(["kill", "-KILL", str(pid)], check=True)
+        t_kill = time.monotonic()
+        text, _ = p.communicate(timeout=60)
+        t_done = time.monotonic()
+    assert p.returncode == 1, text
+    assert f"node {victim} died" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["died"]["node"] == victim and summary["died"]["exit_code"] == -9
+    assert t_done - t_kill < 30  # no hang: noticed (50 ms polling), the others stopped cleanly
+    assert all(not alive(q["pid"]) for q in summary["processes"].values())
+    info = bag_info(out / "bag")   # readable (recovered if the recorder was the victim)
+    counts = {t: v["count"] for t, v in info["topics"].items()}
+    plant_log = (out / "logs" / "hydroexo_plant.log").read_text()
+    samples = _published(plant_log, "samples")
+    if victim == "hydroexo_monitor":
+        assert summary["bag"]["recovered"] is True
+        assert samples - 1000 < counts["/hydroexo/joint_states"] <= samples  # ≤ 0.25 s of data lost
+    else:
+        assert summary["bag"]["recovered"] is False
+        assert counts["/hydroexo/joint_states"] == samples  # every sample the plant published
+        intents = _published((out / "logs" / "hydroexo_intent.log").read_text(), "motion intents")
+        assert counts["/hydroexo/motion_intent"] == intents
+
+
+def test_a_plant_fault_ends_the_run_with_its_cause(tmp_path):
+    env = ros_env(tmp_path)
+    out, cmd = _bringup(tmp_path, ["--scenario", "set3", "--low-level", "c1", "--duration", "6"], env)
+    r = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, timeout=180)
+    assert r.returncode == 3, r.stdout + r.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    run = summary["runs"][0]
+    assert run["stable"] is False and "P2 of joint 1" in run["fault"] and "outside [0, P_s" in run["fault"]
+    assert 4.0 < run["duration_s"] < 5.5
+    counts = summary["bag"]["counts"]
+    assert counts["/hydroexo/joint_states"] == counts["/hydroexo/valve_command"]
