@@ -234,6 +234,7 @@ def main(argv=None) -> int:
     code, extra = 0, {}
     try:
         graph.wait_up(args.startup_timeout, env)
+        t_start = time.monotonic()
         print(f"[bringup] all {len(NODES)} nodes up", flush=True)
         plant, monitor = graph.children["hydroexo_plant"], graph.children["hydroexo_monitor"]
         while True:
@@ -247,7 +248,8 @@ def main(argv=None) -> int:
                 died.append(monitor)
             if died:
                 c = died[0]
-                extra["died"] = {"node": c.name, "exit_code": c.returncode}
+                extra["died"] = {"node": c.name, "exit_code": c.returncode,
+                                 "noticed_after_start_s": round(c.ended_at - t_start, 3)}
                 print(f"[bringup] node {c.name} died (exit code {c.returncode}); stopping the graph", file=sys.stderr)
                 code = 1
                 break
@@ -273,6 +275,8 @@ def main(argv=None) -> int:
     bag_dir = None if args.no_record else (args.record or out / "bag")
     if bag_dir is not None and bag_dir.is_dir():
         extra["bag"] = _finish_bag(bag_dir)
+        if "died" in extra and extra["bag"].get("last_sample_s") is not None:
+            extra["died"]["last_recorded_sample_s"] = extra["bag"]["last_sample_s"]
     summary = _merge_summary(out, graph, extra)
     runs = (summary or {}).get("runs") or []
     if runs and runs[0].get("label"):
@@ -296,8 +300,20 @@ def _finish_bag(bag_dir: Path) -> dict:
         info = bag_info(bag_dir)
     except (BagError, OSError, ValueError) as exc:
         return {"path": str(bag_dir), "error": str(exc)}
-    return {"path": str(bag_dir), "recovered": recovered,
+    js = info["topics"].get("/hydroexo/joint_states", {})
+    last = None
+    if js.get("count"):
+        from .bag import read_bag
+
+        msgs = read_bag(bag_dir, topics=["/hydroexo/joint_states"])["/hydroexo/joint_states"]
+        first_ns = _stamp_ns(msgs[0][1])
+        last = (_stamp_ns(msgs[-1][1]) - first_ns) * 1e-9
+    return {"path": str(bag_dir), "recovered": recovered, "last_sample_s": last,
             "counts": {t: v["count"] for t, v in info["topics"].items()}, "duration_s": info["duration_s"]}
+
+
+def _stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 def _validate(params: Path) -> None:
