@@ -134,6 +134,11 @@ def test_stale_intent_makes_the_motion_node_command_zero_flow(tmp_path):
             procs.start([str(ROOT / "tests" / "relay_node.py"), "/relay/motion_intent", "/hydroexo/motion_intent",
                          "300000000"], env)
             motion = procs.start(["-m", "hydroexo_control.nodes.motion_node", *args], env)
+            # the harness must hear the motion node before the (fast) run starts
+            h.spin_until(lambda: h.node.count_publishers(T.VALVE_COMMAND) >= 1
+                         and h.node.count_publishers(T.MOTION_INTENT) >= 1, 60)
+            t0 = time.monotonic()
+            h.spin_until(lambda: time.monotonic() - t0 > 1.0)
             plant = procs.start(["-m", "hydroexo_sim.plant_node", *args], env)
             h.spin_until(lambda: plant.poll() is not None, 120)  # collect while it runs
             h.spin_until(lambda: any(s.name == "hydroexo_motion" and "stale" in s.message for s in h.diag), 10)

@@ -14,6 +14,7 @@
 hydroexo_plant:
   ros__parameters:
     min_subscribers: 3        # joint_states subscribers to wait for: intent, motion, monitor
+    wait_for_monitor: true    # and until the monitor hears commands, intents, controller state
     settle_s: 0.5             # then this long, for the rest of discovery
     start_timeout_s: 30.0
     command_timeout_s: 10.0   # lockstep: fault if the answer to a sample does not come

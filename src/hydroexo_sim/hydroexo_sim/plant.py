@@ -17,9 +17,13 @@ import numpy as np
 from hydroexo_control.interfaces import Measurements
 from hydroexo_control.model import ExoModel
 from hydroexo_control.model import equations as eq
+from hydroexo_control.model.codegen import BufferedFunction, compiled
 from hydroexo_control.signals import Disturbance
 
 __all__ = ["HydraulicExoPlant", "PlantDisturbances", "PlantFault", "MeasurementNoise", "PlantTruth", "with_substeps"]
+
+
+_HUMAN_BLOCK = 1000  # control periods of human motion computed per call
 
 
 class PlantFault(RuntimeError):
@@ -74,7 +78,7 @@ class PlantTruth:
 
 
 def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function:
-    """[x_next (12), V1, V2, h at x_next (9)] = step([x (12), u (3), vec(W)]): ``substeps`` RK4 steps
+    """[x_next (12), V1, V2, h, x_e at x_next (12)] = step([x (12), u (3), vec(W)]): ``substeps`` RK4 steps
     of length dt/substeps. W (15 × (2·substeps + 1)) holds [x_h (3); D̃ (12)] sampled at t, t + h/2,
     t + h, ... (column-major). Inputs and outputs are packed: one conversion each per call.
     """
@@ -101,7 +105,7 @@ def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function
         k4 = rhs(xk + h * k3, U, w1)
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     V1, V2 = eq.chamber_volumes(p, xk[0:3])
-    out = ca.vertcat(xk, V1, V2, eq.moment_arm(p, xk[0:3]))
+    out = ca.vertcat(xk, V1, V2, eq.moment_arm(p, xk[0:3]), eq.contact_pose(p, xk[0:3]))
     return ca.Function("plant_step", [packed], [out])
 
 
@@ -133,7 +137,9 @@ class HydraulicExoPlant:
         self.dt, self.substeps = float(control_period), int(substeps)
         self.disturbances, self.noise = disturbances, noise
         self._quiet = all(d.is_zero for d in (disturbances.d1, disturbances.d2, disturbances.d31, disturbances.d32))
-        self._step = _rk4_step_function(model, self.substeps, self.dt).expand()
+        self._step = BufferedFunction(compiled(_rk4_step_function(model, self.substeps, self.dt).expand()))
+        self._block, self._block_index = None, None  # precomputed human samples, _HUMAN_BLOCK steps each
+        self._x_e = None
         self._offsets = np.arange(2 * self.substeps + 1) * (self.dt / (2 * self.substeps))
         self._rng = np.random.default_rng(noise.seed)
         self._x = np.full(12, np.nan)
@@ -168,6 +174,7 @@ class HydraulicExoPlant:
         qd = np.zeros(3) if qd0 is None else np.asarray(qd0, dtype=float)
         self._x = np.concatenate([q0, qd, p1, p2])
         self._t0, self._k, self._u, self.fault = float(t0), 0, np.zeros(3), None
+        self._x_e = None
         self._rng = np.random.default_rng(self.noise.seed)
         self._check()
 
@@ -175,6 +182,7 @@ class HydraulicExoPlant:
         """Put the plant in an arbitrary state (tests, hardware-in-the-loop replays)."""
         self._x = np.concatenate([np.asarray(v, dtype=float) for v in (q, qd, p1, p2)])
         self._t0, self._k, self.fault = float(t), 0, None
+        self._x_e = None
         self._check()
 
     # ------------------------------------------------------------------ stepping
@@ -194,14 +202,15 @@ class HydraulicExoPlant:
         times = t + self._offsets
         W = np.zeros((15, times.size))
         if hasattr(self.human, "sample"):
-            W[0:3] = self.human.sample(times)
+            W[0:3] = self._human_samples(self._k)
         else:
             W[0:3] = np.stack([np.asarray(self.human(s)) for s in times], axis=1)
         if not self._quiet:
             for j, s in enumerate(times):
                 W[3:15, j] = self.disturbances.sample(s)
-        out = self._step(np.concatenate([self._x, self._u, W.ravel(order="F")])).full().ravel()
+        out = self._step(np.concatenate([self._x, self._u, W.ravel(order="F")]))
         self._x = out[0:12]
+        self._x_e = out[21:24]
         self._k += 1
         self._check(out[12:15], out[15:18], out[18:21])
 
@@ -211,6 +220,11 @@ class HydraulicExoPlant:
 
     def _check(self, V1=None, V2=None, h=None) -> None:
         x, p = self._x, self.model.params
+        if V1 is not None:  # fast path, every step: one vectorized test, details only on failure
+            pr = x[6:12]
+            if (np.isfinite(x).all() and (pr >= 0.0).all() and (pr <= p.Ps).all() and (V1 > 0.0).all()
+                    and (V2 > 0.0).all() and (h > 0.0).all() and 0.0 < x[1] < math.pi):  # x[1] = q2
+                return
         if not np.all(np.isfinite(x)):
             self._raise("state is not finite (divergence)")
         q, p1, p2 = x[0:3], x[6:9], x[9:12]
@@ -236,9 +250,24 @@ class HydraulicExoPlant:
         """x_h and x_e at the current time (for monitors and metrics only); computed once per sample."""
         key = (self._k, self._t0, self._x.tobytes(), id(self.human))
         if self._truth_key != key:
-            self._truth = PlantTruth(self.t, np.asarray(self.human(self.t)), self.model.contact_pose(self._x[0:3]))
+            if hasattr(self.human, "sample"):
+                x_h = self._human_samples(self._k)[:, 0].copy()
+            else:
+                x_h = np.asarray(self.human(self.t))
+            x_e = self._x_e if self._x_e is not None else self.model.contact_pose(self._x[0:3])
+            self._truth = PlantTruth(self.t, x_h, x_e)
             self._truth_key = key
         return self._truth
+
+    def _human_samples(self, k: int) -> np.ndarray:
+        """x_h (3, 2·substeps + 1) at the RK4 stage times of step k, from blocks computed in one call."""
+        b = k // _HUMAN_BLOCK
+        if self._block_index != (b, id(self.human), self._t0):
+            ks = np.arange(b * _HUMAN_BLOCK, (b + 1) * _HUMAN_BLOCK)
+            times = ((self._t0 + ks * self.dt)[:, None] + self._offsets[None, :]).ravel()
+            self._block = self.human.sample(times).reshape(3, _HUMAN_BLOCK, self._offsets.size)
+            self._block_index = (b, id(self.human), self._t0)
+        return self._block[:, k % _HUMAN_BLOCK, :]
 
     def interaction_wrench(self) -> np.ndarray:
         """F_hm = K (x_h − x_e) + D̃1 at the current time (3,) [N, N, N m], noise-free."""

@@ -33,6 +33,8 @@ from .plant import PlantFault
 
 SCHEMA = COMMON | {
     "min_subscribers": Field("int", "joint_states subscribers to wait for before starting", ge=0, default=3),
+    "wait_for_monitor": Field("bool", "also wait until a monitor listens to commands, intents and controller "
+                              "state (so the recording starts with sample 0)", default=False),
     "settle_s": Field("float", "extra wait once they are there, for the rest of discovery [s]", ge=0.0,
                       default=0.5),
     "start_timeout_s": Field("float", "give up if the graph is not up by then [s]", gt=0.0, default=30.0),
@@ -85,6 +87,9 @@ class PlantNode(Node):
     def try_start(self):
         ready = (self.pub_js.get_subscription_count() >= self.p["min_subscribers"]
                  and self.count_publishers(T.VALVE_COMMAND) >= 1)
+        if ready and self.p["wait_for_monitor"]:
+            ready = (self.count_subscribers(T.VALVE_COMMAND) >= 2 and self.count_subscribers(T.MOTION_INTENT) >= 2
+                     and self.count_subscribers(T.CONTROLLER_STATE) >= 1)
         if not ready:
             if time.monotonic() - self.t0_wall > self.p["start_timeout_s"]:
                 self.stop(f"graph not up after {self.p['start_timeout_s']:g} s (joint_states subscribers: "

@@ -32,6 +32,7 @@ import numpy as np
 from ..interfaces import Measurements
 from ..model import ExoModel
 from ..model import equations as eq
+from ..model.codegen import BufferedFunction, compiled
 from ..model.exo_model import _geometry_key
 from .differentiator import DesiredTrajectory
 from .gains import N_THETA_Q, ArcGains
@@ -160,8 +161,10 @@ class ArcKernel:
             parts.append(X[o:o + a.numel()])
             o += a.numel()
         packed = ca.vertcat(*[outs[k] for k in _OUTPUTS])
-        self.kernel_packed = ca.Function("arc_kernel_packed", [X], [ca.substitute([packed], ins, parts)[0]],
-                                         ["inputs"], ["outputs"])
+        self.kernel_packed_vm = ca.Function("arc_kernel_packed", [X], [ca.substitute([packed], ins, parts)[0]],
+                                            ["inputs"], ["outputs"])
+        self.kernel_packed = compiled(self.kernel_packed_vm)  # C when a compiler is there; same graph
+        self.kernel_fast = BufferedFunction(self.kernel_packed)
         sizes = [outs[k].numel() for k in _OUTPUTS]
         offsets = np.cumsum([0] + sizes)
         self.slices = {k: slice(int(offsets[i]), int(offsets[i + 1])) for i, k in enumerate(_OUTPUTS)}
@@ -192,7 +195,8 @@ class ArcController:
 
     def __init__(self, model: ExoModel, gains: ArcGains, dt: float):
         self.model, self.gains, self.dt = model, gains, float(dt)
-        self.name = "c3" if gains.adaptive else "c2"
+        self._adaptive = gains.adaptive
+        self.name = "c3" if self._adaptive else "c2"
         self._k = arc_kernel(model)
         self._gains = pack_gains(gains)
         self.theta_nominal = nominal_theta_q(model)
@@ -216,7 +220,7 @@ class ArcController:
         xi = np.concatenate([ref.q, ref.qd, ref.qdd, ref.qddd])
         x = np.concatenate([meas.q, meas.qd, self.y, self.v, meas.p1, meas.p2, meas.f_hm, xi, self.theta,
                             self.theta_o, self._gains])
-        packed = self._k.kernel_packed(x).full().ravel()
+        packed = self._k.kernel_fast(x)
         o = {k: packed[sl] for k, sl in self._k.slices.items()}
         o["observer_velocity"] = self.v
         u, sat = saturate(o["u"], self.u_max)
@@ -224,7 +228,7 @@ class ArcController:
         # advance the observer and the estimates to the next sample
         self.y = self.y + self.dt * o["y_rate"]
         self.v = self.v + self.dt * o["v_rate"]
-        if self.gains.adaptive:
+        if self._adaptive:
             self.theta = projected_euler_step(self.theta, o["theta_rate"], self.dt, self.lo, self.hi)
             self.theta_o = projected_euler_step(self.theta_o, o["theta_o_rate"], self.dt, self.lo, self.hi)
         return LowLevelOutput(t, u, o["u"], sat, o["z2"], o)

@@ -75,6 +75,8 @@ class MonitorNode(Node):
         """Record, and keep the bytes: messages are decoded in bulk at the end (a 1 kHz graph sends
         ~7000 messages/s, and decoding them live would cost the monitor most of a core). Only the
         wrench (running RMS), the plant truth (end of run) and diagnostics are decoded live."""
+        if self.finished:  # the summary is written and the bag closed: late messages are not part of the run
+            return
         if self.recorder is not None:
             self.recorder.write(topic, data, self.get_clock().now().nanoseconds)
         if topic == T.WRENCH:

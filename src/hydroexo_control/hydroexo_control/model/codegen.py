@@ -1,0 +1,92 @@
+"""Compile CasADi functions to C (the hot 1 kHz kernels), with the CasADi VM as the reference.
+
+``compiled(f)`` generates C for ``f`` with CasADi's code generator, compiles it with the system C
+compiler into a cache folder keyed by the SHA-256 of the generated source, and returns the loaded
+function (``casadi.external``), which computes the same expression graph. If anything fails — no
+compiler, a read-only cache — it warns once and returns ``f`` itself, so results never depend on
+whether compilation worked (tests check that both agree). ``HYDROEXO_CODEGEN=0`` disables it.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["compiled", "cache_dir", "codegen_enabled", "BufferedFunction"]
+
+_LOADED: dict[str, ca.Function] = {}
+
+
+def codegen_enabled() -> bool:
+    return os.environ.get("HYDROEXO_CODEGEN", "1") not in ("0", "false", "no") and shutil.which("gcc") is not None
+
+
+def cache_dir() -> Path:
+    """``$HYDROEXO_CACHE_DIR``, else ``$XDG_CACHE_HOME/hydroexo``, else ``~/.cache/hydroexo``."""
+    env = os.environ.get("HYDROEXO_CACHE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "hydroexo"
+
+
+def compiled(f: ca.Function) -> ca.Function:
+    """The C-compiled equivalent of ``f`` (cached), or ``f`` if compilation is not possible."""
+    if not codegen_enabled():
+        return f
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})  # the name prefixes symbols: fixed
+            cg.add(f)
+            cg.generate(tmp + os.sep)
+            src_path = Path(tmp) / f"{f.name()}.c"
+            source = src_path.read_bytes()
+            digest = hashlib.sha256(source + ca.__version__.encode()).hexdigest()[:16]
+            if digest in _LOADED:
+                return _LOADED[digest]
+            out_dir = cache_dir()
+            out_dir.mkdir(parents=True, exist_ok=True)
+            so = out_dir / f"{f.name()}_{digest}.so"
+            if not so.is_file():
+                partial = so.with_suffix(f".{os.getpid()}.tmp")
+                subprocess.run(["gcc", "-O2", "-shared", "-fPIC", str(src_path), "-o", str(partial), "-lm"],
+                               check=True, capture_output=True, timeout=300)
+                os.replace(partial, so)  # atomic: concurrent processes never load half a library
+        g = ca.external(f.name(), str(so))
+        _LOADED[digest] = g
+        return g
+    except Exception as exc:  # noqa: BLE001 - any failure: fall back to the (identical) VM
+        warnings.warn(f"hydroexo: could not compile {f.name()} to C ({exc}); using the CasADi VM", RuntimeWarning,
+                      stacklevel=2)
+        return f
+
+
+class BufferedFunction:
+    """Call a one-input, one-output CasADi function on numpy arrays without conversions.
+
+    CasADi's Python call converts numpy to DM and back (≈ 20 µs for 150 numbers, ten times the
+    compiled kernel itself); ``Function.buffer()`` evaluates directly in two bound numpy arrays.
+    ``__call__(x)`` returns a fresh copy of the output, so callers may keep it.
+    """
+
+    def __init__(self, f: ca.Function):
+        if f.n_in() != 1 or f.n_out() != 1:
+            raise ValueError(f"{f.name()}: BufferedFunction needs one dense input and one dense output")
+        self.function = f
+        self.x = np.zeros(f.nnz_in(0))
+        self.y = np.zeros(f.nnz_out(0))
+        self._buf, self._eval = f.buffer()
+        self._buf.set_arg(0, memoryview(self.x))
+        self._buf.set_res(0, memoryview(self.y))
+
+    def __call__(self, x) -> np.ndarray:
+        np.copyto(self.x, x)
+        self._eval()
+        return self.y.copy()
