@@ -37,8 +37,9 @@ class Harness:
                       (T.MOTION_INTENT, MotionIntent))}
         self.commands, self.diag = {}, []
         self.node.create_subscription(ValveCommand, T.VALVE_COMMAND,
-                                      lambda m: self.commands.__setitem__(T.stamp_ns(m.header), m), T.QOS)
-        self.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, lambda m: self.diag.extend(m.status), T.QOS)
+                                      lambda m: self.commands.__setitem__(T.stamp_ns(m.header), m), T.QOS_RECORD)
+        self.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, lambda m: self.diag.extend(m.status),
+                                      T.QOS_RECORD)
         self.node.create_subscription(JointState, T.JOINT_STATES, lambda m: None, T.QOS)  # counts as a listener
 
     def spin_until(self, cond, timeout=30.0):

@@ -65,7 +65,8 @@ class MonitorNode(Node):
         self.t_wall0 = time.monotonic()
         self._status_last = (0, time.monotonic())
         for topic, typ in _TYPES.items():
-            self.create_subscription(typ, topic, lambda data, topic=topic: self.on_raw(topic, data), T.QOS, raw=True)
+            self.create_subscription(typ, topic, lambda data, topic=topic: self.on_raw(topic, data), T.QOS_RECORD,
+                                     raw=True)
         if self.p["status_period_s"] > 0:
             self.create_timer(self.p["status_period_s"], self.print_status, clock=self.wall)
         self.create_timer(0.2, self.check_final, clock=self.wall)

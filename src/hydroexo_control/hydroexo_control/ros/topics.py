@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["TOPICS", "QOS", "stamp_ns", "to_stamp", "JOINT_STATES", "ACTUATOR_STATE", "WRENCH", "PLANT_TRUTH",
+__all__ = ["TOPICS", "QOS", "QOS_RECORD", "stamp_ns", "to_stamp", "JOINT_STATES", "ACTUATOR_STATE", "WRENCH", "PLANT_TRUTH",
            "MOTION_INTENT", "VALVE_COMMAND", "CONTROLLER_STATE", "DIAGNOSTICS", "CLOCK", "WRENCH_FRAME"]
 
 JOINT_STATES = "/hydroexo/joint_states"          # sensor_msgs/JointState: q [rad], q̇ [rad/s], τ_act [N m]
@@ -30,6 +30,9 @@ TOPICS = {
 
 #: Reliable, keep last 10: lockstep must not lose a sample; on loopback it costs nothing.
 QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10)
+#: For listeners outside the control loop (monitor, recorder, tests): nothing is in the loop to
+#: throttle the graph for them, so they may fall behind by many samples without losing any.
+QOS_RECORD = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=5000)
 
 
 def stamp_ns(header) -> int:
