@@ -57,7 +57,7 @@ class PlantNode(Node):
         self.k = 0
         self.finished, self.exit_code = False, 0
         self.fault = ""
-        pub = lambda typ, name: self.create_publisher(typ, name, T.QOS)  # noqa: E731
+        pub = lambda typ, name: self.create_publisher(typ, name, T.QOS_PUB)  # noqa: E731
         self.pub_js, self.pub_act, self.pub_wr = pub(JointState, T.JOINT_STATES), pub(ActuatorState, T.ACTUATOR_STATE), \
             pub(WrenchStamped, T.WRENCH)
         self.pub_truth = pub(PlantTruth, T.PLANT_TRUTH)

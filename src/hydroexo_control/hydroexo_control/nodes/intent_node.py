@@ -43,8 +43,8 @@ class IntentNode(Node):
         self.finished, self.exit_code = False, 0
         self.active = False
         self.sync = StampSynchronizer((T.JOINT_STATES, T.WRENCH))  # the high level needs no pressures
-        self.pub = self.create_publisher(MotionIntent, T.MOTION_INTENT, T.QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS)
+        self.pub = self.create_publisher(MotionIntent, T.MOTION_INTENT, T.QOS_PUB)
+        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS_PUB)
         self.latch = FaultLatch(self.get_logger())
         self.last_out = None
         self.last_ns = None

@@ -61,9 +61,9 @@ class MotionNode(Node):
         self.latch = FaultLatch(self.get_logger())
         topics = (T.JOINT_STATES, T.ACTUATOR_STATE, T.WRENCH, T.MOTION_INTENT)
         self.sync = StampSynchronizer(topics)
-        self.pub_cmd = self.create_publisher(ValveCommand, T.VALVE_COMMAND, T.QOS)
-        self.pub_state = self.create_publisher(ControllerState, T.CONTROLLER_STATE, T.QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS)
+        self.pub_cmd = self.create_publisher(ValveCommand, T.VALVE_COMMAND, T.QOS_PUB)
+        self.pub_state = self.create_publisher(ControllerState, T.CONTROLLER_STATE, T.QOS_PUB)
+        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS_PUB)
         for typ, topic in zip((JointState, ActuatorState, WrenchStamped, MotionIntent), topics):
             self.create_subscription(typ, topic, lambda msg, topic=topic: self.on_message(topic, msg), T.QOS)
         self.create_service(Trigger, "~/clear_fault", self.on_clear)

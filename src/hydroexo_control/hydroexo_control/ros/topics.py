@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["TOPICS", "QOS", "QOS_RECORD", "stamp_ns", "to_stamp", "JOINT_STATES", "ACTUATOR_STATE", "WRENCH", "PLANT_TRUTH",
+__all__ = ["TOPICS", "QOS", "QOS_RECORD", "QOS_PUB", "stamp_ns", "to_stamp", "JOINT_STATES", "ACTUATOR_STATE", "WRENCH", "PLANT_TRUTH",
            "MOTION_INTENT", "VALVE_COMMAND", "CONTROLLER_STATE", "DIAGNOSTICS", "CLOCK", "WRENCH_FRAME"]
 
 JOINT_STATES = "/hydroexo/joint_states"          # sensor_msgs/JointState: q [rad], q̇ [rad/s], τ_act [N m]
@@ -33,6 +33,9 @@ QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.K
 #: For listeners outside the control loop (monitor, recorder, tests): nothing is in the loop to
 #: throttle the graph for them, so they may fall behind by many samples without losing any.
 QOS_RECORD = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=5000)
+#: Publishers keep as deep a history, so that a reliable reader that fell behind still gets every
+#: sample (a KEEP_LAST writer overwrites unacknowledged samples once its history is full).
+QOS_PUB = QOS_RECORD
 
 
 def stamp_ns(header) -> int:
