@@ -139,6 +139,8 @@ class MonitorNode(Node):
                 out[k] = np.array([self.samples[ns][k] for ns in stamps]).reshape(len(stamps), width)
             else:
                 out[k] = np.full((len(stamps), width), np.nan)
+        if self.run.mode == "realtime" and stamps:  # wall-clock stamps: time from the first sample
+            out["t"] = out["t"] - out["t"][0]
         if self.run.scenario.reference == "trajectory":  # Set1: error against x_2d (as the batch runner)
             out["q_ref"] = self.run.scenario.trajectory.sample(out["t"]).T.reshape(len(stamps), 3)
         return out
@@ -188,7 +190,7 @@ class MonitorNode(Node):
             path = Path(self.p["summary_path"])
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_suffix(".json.tmp")
-            tmp.write_text(json.dumps(summary, indent=2, default=_json_default, allow_nan=False))
+            tmp.write_text(json.dumps(_finite(summary), indent=2, default=_json_default, allow_nan=False))
             os.replace(tmp, path)
             print(f"[monitor] summary written to {path}", flush=True)
         if self.p["status_period_s"] > 0 and s["t"].size:
@@ -209,6 +211,17 @@ def _num(v: str):
             return float(v)
         except ValueError:
             return {"True": True, "False": False, "None": None}.get(v, v)
+
+
+def _finite(x):
+    """NaN/Inf -> None, recursively (JSON has no NaN; safe-state samples carry NaN internals)."""
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None
+    return x
 
 
 def _fmt(v):

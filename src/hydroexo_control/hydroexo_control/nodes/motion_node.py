@@ -7,10 +7,10 @@ Safety: a sample that is not usable (non-finite, wrong length, pressure outside 
 outside the workspace, stamp going backwards) latches a fault. While latched, every sample is
 answered with the safe command — u = 0 V, zero valve flow, the cylinders lock — flagged
 ``safe_state``; the fault is logged once and reported on /hydroexo/diagnostics and in the controller
-state. ``ros2 service call /hydroexo_motion/clear_fault std_srvs/srv/Trigger`` (or
-:func:`hydroexo_control.ros.safety` users' own client) clears it; the controller then re-activates
-on the next good sample. In realtime mode a watchdog also commands the safe state when the motion
-intent goes stale while measurements still arrive.
+state. ``ros2 service call /hydroexo_motion/clear_fault std_srvs/srv/Trigger`` clears it; the
+controller then re-activates on the next good sample. A watchdog also commands the safe state when
+the motion intent goes stale while measurements still arrive; that fault clears itself as soon as
+a complete, valid sample arrives again (counted as ``stale_recoveries``).
 """
 from __future__ import annotations
 
@@ -55,6 +55,7 @@ class MotionNode(Node):
         self.active = False
         self.sequence = 0
         self.safe_commands = 0
+        self.stale_recoveries = 0
         self.published = 0
         self.last_ns = None
         self.last_safe_ns = None
@@ -76,10 +77,12 @@ class MotionNode(Node):
     # ------------------------------------------------------------------ samples
     def on_message(self, topic, msg):
         ns = T.stamp_ns(msg.header)
-        if self.latch.active:  # latched: answer every new sample at once, whatever else arrives
+        if self.latch.active and self.latch.kind == "bad":  # answer every new sample at once, whatever arrives
             if topic == T.JOINT_STATES and (self.last_safe_ns is None or ns > self.last_safe_ns):
                 self.safe(ns)
             return
+        if self.latch.active and topic == T.JOINT_STATES and (self.last_safe_ns is None or ns > self.last_safe_ns):
+            self.safe(ns)  # stale intent: safe until a complete sample shows the intent is back
         if topic == T.JOINT_STATES and ns not in self.waiting:
             self.waiting[ns] = time.monotonic()
         done = self.sync.add(topic, ns, msg)
@@ -99,6 +102,10 @@ class MotionNode(Node):
             self.safe(ns)
             return
         self.last_ns = ns
+        if self.latch.active:  # a stale-data fault, and the data are back
+            self.get_logger().warning("motion intent resumed: leaving the safe state")
+            self.latch.clear()
+            self.stale_recoveries += 1
         if not self.active:  # activate: differentiator at q_m(0), observer at q(0), estimates nominal
             self.motion.reset(meas, q_m)
             self.active = True
@@ -135,7 +142,7 @@ class MotionNode(Node):
             return
         ns = max(stale)
         self.latch.trip(f"motion intent stale: none for the sample at {ns * 1e-9:.3f} s within "
-                        f"{self.timeout * 1e3:g} ms", ns * 1e-9)
+                        f"{self.timeout * 1e3:g} ms", ns * 1e-9, kind="stale")
         self.waiting = {s: t for s, t in self.waiting.items() if s > ns}
         self.safe(ns)
 
@@ -151,7 +158,7 @@ class MotionNode(Node):
     def publish_diagnostics(self):
         level = DiagnosticStatus.ERROR if self.latch.active else DiagnosticStatus.OK
         values = {"low_level": self.motion.kind, "commands": self.published, "safe_commands": self.safe_commands,
-                  "faults": self.latch.count, "saturation_count": getattr(self.motion.low_level, "saturation_count", 0)}
+                  "faults": self.latch.count, "stale_recoveries": self.stale_recoveries, "saturation_count": getattr(self.motion.low_level, "saturation_count", 0)}
         self.pub_diag.publish(diagnostics(self.get_clock().now().to_msg(), "hydroexo_motion", "controller", level,
                                           self.latch.reason or "ok", values))
 

@@ -14,6 +14,7 @@ class FaultLatch:
 
     def __init__(self, logger):
         self.logger = logger
+        self.kind = ""
         self.reason = ""
         self.t = None
         self.count = 0
@@ -23,18 +24,24 @@ class FaultLatch:
     def active(self) -> bool:
         return bool(self.reason)
 
-    def trip(self, reason: str, t: float | None = None) -> bool:
-        """Latch ``reason``; returns True (and logs) only for the first fault since the last clear."""
+    def trip(self, reason: str, t: float | None = None, kind: str = "bad") -> bool:
+        """Latch ``reason``; returns True (and logs) only for the first fault since the last clear.
+
+        ``kind`` "bad" (unusable data: cleared only by :meth:`clear`) or "stale" (missing data:
+        the node clears it itself when fresh data resumes). A bad-data fault is never downgraded.
+        """
         self.count += 1
         if self.reason:
+            if kind == "bad" and self.kind == "stale":
+                self.kind, self.reason = kind, reason
             return False
-        self.reason, self.t = reason, t
+        self.kind, self.reason, self.t = kind, reason, t
         where = f" at t = {t:.3f} s" if t is not None else ""
         self.logger.error(f"FAULT{where}: {reason} -> safe state until cleared")
         return True
 
     def clear(self) -> str:
-        old, self.reason, self.t = self.reason, "", None
+        old, self.reason, self.t, self.kind = self.reason, "", None, ""
         if old:
             self.cleared += 1
             self.logger.warning(f"fault cleared: {old}")

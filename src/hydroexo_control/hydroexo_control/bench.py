@@ -1,0 +1,216 @@
+"""python -m hydroexo_control.bench [--quick] [--out FILE.json] — how fast hydroexo is, on this machine.
+
+1. Per-tick compute time (median, p99 in µs) of every controller object and of one plant step,
+   measured inside a real closed-loop run (so inputs are realistic).
+2. Batch: real-time factor of each Set's runs and the wall time of ``experiments --scenario all``.
+3. ROS graph: lockstep throughput (control periods per second); realtime achieved rate,
+   sense-to-actuate latency p50/p99/max, late and missing commands, CPU per node — and, in the same
+   run, a bare rclpy ring of as many hops (plant → intent → motion → plant) as a baseline, so the
+   graph's overhead is a ratio. Machines here are shared and noisy: medians of repeats.
+
+``--quick`` shortens everything to a few seconds (CI runs it so the suite cannot rot); no numbers
+are asserted anywhere.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .experiments import RunSpec, load_scenario
+from .experiments.runner import build_rig, scenario_gains
+
+__all__ = ["main", "tick_times", "batch", "ros_graph"]
+
+
+def _stats_us(samples) -> dict:
+    a = np.asarray(samples) * 1e6
+    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)), "n": int(a.size)}
+
+
+def tick_times(n_ticks: int) -> dict:
+    """Time each controller's update and the plant step inside a closed loop of ``n_ticks``."""
+    out = {}
+    combos = [("FDRC", "set3", "fdrc", "c2"), ("FARC", "set3", "farc", "c2"), ("C1", "set1", None, "c1"),
+              ("C2", "set1", None, "c2"), ("C3", "set4", "farc", "c3")]
+    for name, scen, hl, ll in combos:
+        sc = load_scenario(scen)
+        rig = build_rig(sc, RunSpec(name, hl, ll), scenario_gains(sc))
+        t_int, t_diff, t_low, t_plant = [], [], [], []
+        pc = time.perf_counter
+        for _ in range(n_ticks):
+            meas = rig.plant.measure()
+            a = pc()
+            q_m = rig.intent.update(meas.t, meas).q_m if rig.intent is not None else rig.reference(meas.t)
+            b = pc()
+            ref = rig.motion.differentiator.update(meas.t, q_m)
+            c = pc()
+            cmd = rig.motion.low_level.update(meas.t, meas, ref)
+            d = pc()
+            rig.plant.step(cmd.u)
+            e = pc()
+            t_int.append(b - a), t_diff.append(c - b), t_low.append(d - c), t_plant.append(e - d)
+        if name in ("FDRC", "FARC"):
+            out[name] = _stats_us(t_int)
+        elif name in ("C1", "C2", "C3"):
+            out[name] = _stats_us(t_low)
+        if name == "C2":
+            out["differentiator"] = _stats_us(t_diff)
+            out["plant_step"] = _stats_us(t_plant)
+    return out
+
+
+def batch(duration: float | None, jobs: int = 2) -> dict:
+    """Real-time factor of every run of Set1–Set4 (one process each) and the wall time of all four."""
+    from .experiments.__main__ import run_scenarios
+    from .experiments.runner import simulate
+
+    scenarios = [load_scenario(n) for n in ("set1", "set2", "set3", "set4")]
+    if duration is not None:
+        scenarios = [s.with_duration(duration) for s in scenarios]
+    rtf = {}
+    for s in scenarios:
+        for spec in s.runs:
+            r = simulate(s, spec)
+            rtf[f"{s.name}/{spec.label}"] = {"simulated_s": r.metrics["duration_s"], "wall_s": r.wall_time,
+                                             "realtime_factor": r.metrics["realtime_factor"]}
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        with open(os.devnull, "w") as null:
+            stdout, sys.stdout = sys.stdout, null
+            try:
+                run_scenarios(scenarios, Path(tmp), jobs=jobs, plots=False, stream=null)
+            finally:
+                sys.stdout = stdout
+        wall_all = time.perf_counter() - t0
+    return {"runs": rtf, "all_sets_wall_s": wall_all, "all_sets_duration_s": scenarios[0].duration, "jobs": jobs}
+
+
+def _env(tmp: Path) -> dict:
+    env = os.environ.copy()
+    env.setdefault("ROS_DOMAIN_ID", str(200 + os.getpid() % 30))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_LOG_DIR"] = str(tmp / "ros_log")
+    return env
+
+
+def _bringup(tmp: Path, name: str, args, env) -> dict:
+    out = tmp / name
+    subprocess.run([sys.executable, "-m", "hydroexo_control.bringup", "--out", str(out), "--quiet", "--no-record",
+                    *args], env=env, capture_output=True, text=True, timeout=600)
+    s = json.loads((out / "summary.json").read_text())
+    procs = {n: p.get("cpu_cores") for n, p in s.get("processes", {}).items()}
+    return {"timing": s.get("timing", {}), "cpu_cores_per_node": procs, "stable": (s.get("runs") or [{}])[0].get("stable")}
+
+
+def _ring(tmp: Path, hops: int, seconds: float, env) -> dict:
+    procs = [subprocess.Popen([sys.executable, "-m", "hydroexo_control.bench_ring", str(r), str(hops), str(seconds)],
+                              env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for r in range(hops - 1, -1, -1)]
+    try:
+        out, _ = procs[-1].communicate(timeout=120 + seconds)
+        return json.loads(out.strip().splitlines()[-1])
+    finally:
+        for p in procs[:-1]:
+            p.send_signal(2)
+        for p in procs[:-1]:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+def ros_graph(lockstep_s: float, realtime_s: float, ring_s: float, repeats: int) -> dict:
+    """Lockstep throughput, realtime timing and the bare 3-hop ring, ``repeats`` times each (medians)."""
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        env = _env(tmp)
+        lock, rt, ring = [], [], []
+        for i in range(repeats):
+            lock.append(_bringup(tmp, f"lock{i}", ["--duration", str(lockstep_s)], env))
+            rt.append(_bringup(tmp, f"rt{i}", ["--mode", "realtime", "--duration", str(realtime_s)], env))
+            ring.append(_ring(tmp, 3, ring_s, env))
+
+    def med(rows, key, sub="timing"):
+        vals = [r[sub].get(key) if sub else r.get(key) for r in rows]
+        vals = [v for v in vals if isinstance(v, (int, float))]
+        return statistics.median(vals) if vals else None
+
+    out = {"lockstep": {"periods_per_s": med(lock, "rate_hz"), "repeats": lock},
+           "realtime": {k: med(rt, k) for k in ("rate_hz", "latency_ms_p50", "latency_ms_p99", "latency_ms_max",
+                                               "late", "missing", "stale_ticks", "steps")},
+           "realtime_runs": rt,
+           "bare_ring_3_hops": {k: med(ring, k, None) for k in ("rate_hz", "loop_ms_p50", "loop_ms_p99", "loop_ms_max")},
+           "bare_ring_runs": ring}
+    rp99, bp99 = out["realtime"]["latency_ms_p99"], out["bare_ring_3_hops"]["loop_ms_p99"]
+    out["latency_p99_ratio_to_bare_ring"] = (rp99 / bp99) if rp99 and bp99 else None
+    return out
+
+
+def machine() -> dict:
+    model = ""
+    try:
+        model = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"cpu": model, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()}
+
+
+def _table(res: dict) -> str:
+    lines = ["", "per-tick compute (closed loop)", f"  {'object':<16}{'median µs':>12}{'p99 µs':>12}"]
+    for k, v in res["tick"].items():
+        lines.append(f"  {k:<16}{v['median_us']:12.1f}{v['p99_us']:12.1f}")
+    b = res["batch"]
+    lines += ["", f"batch: all four Sets ({b['all_sets_duration_s']:g} s each run, {b['jobs']} processes): "
+                  f"{b['all_sets_wall_s']:.1f} s wall"]
+    for k, v in b["runs"].items():
+        lines.append(f"  {k:<24} real-time factor {v['realtime_factor']:6.2f}  ({v['simulated_s']:.2f} s in {v['wall_s']:.2f} s)")
+    g = res.get("ros")
+    if g:
+        rt, ring = g["realtime"], g["bare_ring_3_hops"]
+        lines += ["", f"ROS lockstep: {g['lockstep']['periods_per_s'] or float('nan'):.0f} control periods/s",
+                  f"ROS realtime: {rt['rate_hz'] or float('nan'):.0f} Hz, sense-to-actuate p50 {rt['latency_ms_p50'] or float('nan'):.2f} ms, "
+                  f"p99 {rt['latency_ms_p99'] or float('nan'):.2f} ms, max {rt['latency_ms_max'] or float('nan'):.2f} ms, "
+                  f"late {rt['late']}, missing {rt['missing']}",
+                  f"bare rclpy 3-hop ring: {ring['rate_hz'] or float('nan'):.0f} Hz, loop p50 {ring['loop_ms_p50'] or float('nan'):.2f} ms, "
+                  f"p99 {ring['loop_ms_p99'] or float('nan'):.2f} ms; p99 ratio graph/ring "
+                  f"{g['latency_p99_ratio_to_bare_ring'] or float('nan'):.2f}",
+                  "CPU per node (realtime, median run): " + json.dumps(g["realtime_runs"][0]["cpu_cores_per_node"])]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m hydroexo_control.bench", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="a few seconds in all (CI)")
+    ap.add_argument("--out", type=Path, help="write the results as JSON")
+    ap.add_argument("--no-ros", action="store_true", help="skip the ROS graph part")
+    args = ap.parse_args(argv)
+    q = args.quick
+    t0 = time.perf_counter()
+    res = {"machine": machine(), "quick": q, "tick": tick_times(300 if q else 5000)}
+    res["batch"] = batch(0.3 if q else None)
+    if not args.no_ros:
+        res["ros"] = ros_graph(lockstep_s=0.3 if q else 5.0, realtime_s=0.5 if q else 5.0, ring_s=0.5 if q else 5.0,
+                               repeats=1 if q else 3)
+    res["bench_wall_s"] = time.perf_counter() - t0
+    print(_table(res))
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(res, indent=2, default=float))
+        print(f"\nwritten to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

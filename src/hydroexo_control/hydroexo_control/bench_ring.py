@@ -1,0 +1,94 @@
+"""Bare rclpy baseline for the benchmark: a ring of N processes passing a 3-joint JointState.
+
+Process 0 publishes at 1 kHz from a wall timer and measures the time until the message has gone
+round the ring (N hops); the others forward what they receive. Same QoS, executor and message
+type as the hydroexo graph, and no control code: the hydroexo graph's latency divided by this one
+is its overhead. ``python -m hydroexo_control.bench_ring ROLE N SECONDS`` prints one JSON line
+(ROLE 0 only).
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import numpy as np
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.experimental import EventsExecutor
+from sensor_msgs.msg import JointState
+
+from .ros.topics import QOS
+
+
+def main(argv=None) -> int:
+    role, n, seconds = (int(a) if i < 2 else float(a) for i, a in enumerate((argv or sys.argv[1:])[:3]))
+    rclpy.init()
+    node = rclpy.create_node(f"bench_ring_{role}")
+    pub = node.create_publisher(JointState, f"/bench_ring/hop{(role + 1) % n}", QOS)
+    sent: dict[int, float] = {}
+    lat: list[float] = []
+    state = {"k": 0, "t_first": None, "t_last": None, "done": False}
+
+    def on_msg(msg):
+        if role != 0:
+            pub.publish(msg)
+            return
+        t = sent.pop(msg.header.stamp.nanosec, None)
+        if t is not None:
+            lat.append(time.perf_counter() - t)
+
+    node.create_subscription(JointState, f"/bench_ring/hop{role}", on_msg, QOS)
+    ex = EventsExecutor()
+    ex.add_node(node)
+    if role == 0:
+        t0 = time.monotonic()
+        while pub.get_subscription_count() < 1 or node.count_publishers(f"/bench_ring/hop0") < 1:
+            ex.spin_once(timeout_sec=0.05)
+            if time.monotonic() - t0 > 30:
+                print(json.dumps({"error": "ring not connected"}), flush=True)
+                return 1
+        time.sleep(1.0)
+        msg = JointState(name=["ankle", "knee", "hip"], position=[0.0] * 3, velocity=[0.0] * 3, effort=[0.0] * 3)
+
+        def tick():
+            if state["t_first"] is None:
+                state["t_first"] = time.perf_counter()
+            if time.perf_counter() - state["t_first"] > seconds:
+                state["done"] = True
+                return
+            state["k"] += 1
+            msg.header.stamp.nanosec = state["k"]
+            sent[state["k"]] = time.perf_counter()
+            state["t_last"] = time.perf_counter()
+            pub.publish(msg)
+
+        node.create_timer(1e-3, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        c0 = time.process_time()
+        while not state["done"]:
+            ex.spin_once(timeout_sec=0.1)
+        t_end = time.monotonic() + 0.2
+        while time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.05)
+        wall = state["t_last"] - state["t_first"]
+        ms = np.array(lat) * 1e3
+        print(json.dumps({"hops": n, "sent": state["k"], "returned": int(ms.size),
+                          "rate_hz": state["k"] / wall if wall > 0 else None,
+                          "loop_ms_p50": float(np.percentile(ms, 50)) if ms.size else None,
+                          "loop_ms_p99": float(np.percentile(ms, 99)) if ms.size else None,
+                          "loop_ms_max": float(ms.max()) if ms.size else None,
+                          "cpu_cores_process0": (time.process_time() - c0) / max(wall, 1e-9)}), flush=True)
+    else:
+        try:
+            while rclpy.ok():
+                ex.spin_once(timeout_sec=0.1)
+        except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+            pass
+    ex.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,20 @@
+"""The benchmark suite runs (quick mode) and reports every quantity; no timing is asserted."""
+import json
+
+from hydroexo_control.bench import main
+
+
+def test_quick_bench_reports_every_quantity(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["--quick", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert set(res["tick"]) == {"FDRC", "FARC", "C1", "C2", "C3", "differentiator", "plant_step"}
+    for v in res["tick"].values():
+        assert v["median_us"] > 0 and v["p99_us"] >= v["median_us"] and v["n"] == 300
+    assert len(res["batch"]["runs"]) == 10 and res["batch"]["all_sets_wall_s"] > 0
+    assert all(r["realtime_factor"] > 0 for r in res["batch"]["runs"].values())
+    ros = res["ros"]
+    assert ros["lockstep"]["periods_per_s"] > 0
+    assert ros["bare_ring_3_hops"]["rate_hz"] > 0 and ros["bare_ring_3_hops"]["loop_ms_p50"] > 0
+    assert "rate_hz" in ros["realtime"] and "latency_ms_p99" in ros["realtime"]
+    assert "per-tick compute" in capsys.readouterr().out
