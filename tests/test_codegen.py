@@ -1,0 +1,48 @@
+"""The C-compiled kernels compute exactly what the CasADi VM (the reference) computes."""
+import casadi as ca
+import numpy as np
+
+from hydroexo_control.controllers.arc import arc_kernel
+from hydroexo_control.model import ExoModel
+from hydroexo_control.model.codegen import BufferedFunction, compiled
+from hydroexo_sim import plant as plant_module
+
+
+def _random_inputs(f, rng, n=20):
+    return [rng.uniform(-1, 1, f.nnz_in(0)) for _ in range(n)]
+
+
+def test_compiled_arc_kernel_equals_the_vm():
+    k = arc_kernel(ExoModel.default())
+    assert k.kernel_packed is not k.kernel_packed_vm, "no C compiler found: the fast path is not exercised"
+    rng = np.random.default_rng(3)
+    base = np.zeros(k.kernel_packed_vm.nnz_in(0))
+    for x in _random_inputs(k.kernel_packed_vm, rng):
+        x = base + x
+        x[12:18] = 2e7 + 1e6 * x[12:18]  # pressures in range
+        ref = np.asarray(k.kernel_packed_vm(x)).ravel()
+        np.testing.assert_allclose(k.kernel_fast(x), ref, rtol=1e-12, atol=1e-12)
+
+
+def test_compiled_plant_step_equals_the_vm():
+    m = ExoModel.default()
+    f = plant_module._rk4_step_function(m, 4, 1e-3).expand()
+    g = BufferedFunction(compiled(f))
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        x = np.zeros(f.nnz_in(0))
+        x[0:3] = np.array([-2.0, 0.5, 0.0]) + rng.uniform(-0.2, 0.2, 3)
+        x[3:6] = rng.normal(scale=0.3, size=3)
+        x[6:12] = rng.uniform(5e6, 4e7, 6)
+        x[12:15] = rng.uniform(-2, 2, 3)
+        x[15:] = np.tile(np.r_[m.contact_pose(x[0:3]), np.zeros(12)], 9)
+        np.testing.assert_allclose(g(x), np.asarray(f(x)).ravel(), rtol=1e-12, atol=1e-9)
+
+
+def test_buffered_call_returns_a_copy():
+    x = ca.SX.sym("x", 2)
+    g = BufferedFunction(ca.Function("f", [x], [2 * x]))
+    a = g(np.array([1.0, 2.0]))
+    b = g(np.array([3.0, 4.0]))
+    np.testing.assert_array_equal(a, [2.0, 4.0])
+    np.testing.assert_array_equal(b, [6.0, 8.0])
