@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 import yaml
 
-__all__ = ["ConfigError", "Field", "read_section", "load_yaml", "config_dir", "config_path"]
+__all__ = ["ConfigError", "Field", "read_section", "load_yaml", "config_dir", "config_path", "readonly_array"]
 
 
 class ConfigError(ValueError):
@@ -169,6 +169,15 @@ def read_section(data: Any, schema: Mapping[str, Field], source=None, prefix: st
             continue
         out[name] = check_value(data[name], f, source, key)
     return out
+
+
+def readonly_array(x) -> "np.ndarray":
+    """A float array that cannot be modified in place (parameters are immutable)."""
+    import numpy as np
+
+    a = np.array(x, dtype=float)
+    a.setflags(write=False)
+    return a
 
 
 def config_dir() -> Path:

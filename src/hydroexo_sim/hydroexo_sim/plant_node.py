@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from hydroexo_msgs.msg import ActuatorState, PlantTruth, ValveCommand
 from rclpy.clock import Clock, ClockType
@@ -28,6 +28,7 @@ from hydroexo_control.ros.conversions import measurement_msgs, plant_truth_msg, 
 from hydroexo_control.ros.params import COMMON, read_node_parameters
 from hydroexo_control.ros.run_config import resolve_run
 from hydroexo_control.ros.runtime import run_node
+from hydroexo_control.ros.safety import diagnostics
 
 from .plant import PlantFault
 
@@ -224,16 +225,11 @@ class PlantNode(Node):
         return out
 
     def publish_diagnostics(self, final: bool = False):
-        st = DiagnosticStatus()
-        st.name, st.hardware_id = "hydroexo_plant", "simulator"
-        st.level = DiagnosticStatus.ERROR if self.fault else DiagnosticStatus.OK
-        st.message = self.fault or ("finished" if final else "running")
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in (self.timing() | {"t_s": self.k * self.run.gains.dt,
-                                                                                   "final": final}).items()]
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg() if self.run.mode == "realtime" else T.to_stamp(self.stamp())
-        arr.status = [st]
-        self.pub_diag.publish(arr)
+        stamp = self.get_clock().now().to_msg() if self.run.mode == "realtime" else T.to_stamp(self.stamp())
+        level = DiagnosticStatus.ERROR if self.fault else DiagnosticStatus.OK
+        values = self.timing() | {"t_s": self.k * self.run.gains.dt, "final": final}
+        self.pub_diag.publish(diagnostics(stamp, "hydroexo_plant", "simulator", level,
+                                          self.fault or ("finished" if final else "running"), values))
 
     def close(self):
         self.get_logger().info(f"published {self.published} samples")

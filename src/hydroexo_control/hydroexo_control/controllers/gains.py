@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import ConfigError, Field, check, config_path, load_yaml, read_section
+from ..config import readonly_array, ConfigError, Field, check, config_path, load_yaml, read_section
 
 __all__ = ["ControllerGains", "IntentGains", "PidGains", "ArcGains", "N_THETA_Q", "THETA_Q_NAMES", "deep_merge"]
 
@@ -97,10 +97,7 @@ def deep_merge(base: dict, override: dict) -> dict:
     return out
 
 
-def _a(x) -> np.ndarray:
-    a = np.array(x, dtype=float)
-    a.setflags(write=False)
-    return a
+_a = readonly_array
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import Field, check, config_path, load_yaml, read_section
+from ..config import readonly_array, Field, check, config_path, load_yaml, read_section
 
 __all__ = ["ExoParams", "BETA_NAMES"]
 
@@ -70,10 +70,7 @@ _LOAD = {
 }
 
 
-def _arr(x) -> np.ndarray:
-    a = np.array(x, dtype=float)
-    a.setflags(write=False)
-    return a
+_arr = readonly_array
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,7 @@ class MonitorNode(Node):
         self.truth_seen = False
         self.f_sq, self.f_n, self.last_t = np.zeros(3), 0, None
         self.last_controller_state = None
+        self.node_faults: dict[str, str] = {}
         self.fault = ""
         self.final_stamp = None
         self.final_seen_at = None
@@ -98,6 +99,8 @@ class MonitorNode(Node):
             for st in msg.status:
                 if st.name == "hydroexo_plant":
                     self.plant_timing = {kv.key: _num(kv.value) for kv in st.values}
+                elif st.level == b"\x02" and self.final_stamp is None:  # a controller node's ERROR during the run
+                    self.node_faults.setdefault(st.name, st.message)
             return
         elif topic == T.CONTROLLER_STATE:
             self.last_controller_state = data
@@ -160,7 +163,11 @@ class MonitorNode(Node):
             e = deserialize_message(self.last_controller_state, ControllerState).tracking_error
             err = "[" + ", ".join(f"{x:.2e}" for x in e) + "] rad"
         print(f"[monitor] t = {self.last_t:7.3f} s | F_rms = [{f_rms[0]:.3g} N, {f_rms[1]:.3g} N, {f_rms[2]:.3g} N m]"
-              f" | tracking error {err} | {rate:6.0f} samples/s | faults: {self.fault or 'none'}", flush=True)
+              f" | tracking error {err} | {rate:6.0f} samples/s | faults: {self._faults() or 'none'}", flush=True)
+
+    def _faults(self) -> str:
+        parts = ([f"plant: {self.fault}"] if self.fault else []) + [f"{n}: {m}" for n, m in self.node_faults.items()]
+        return "; ".join(parts)
 
     def check_final(self):
         # lockstep: the motion node answers the last sample within milliseconds of the plant's report
@@ -181,7 +188,7 @@ class MonitorNode(Node):
                               self.saturation_count) if s["t"].size else {"label": self.run.spec.label, "stable": False}
         summary = {"scenario": self.run.scenario.name, "description": self.run.scenario.description,
                    "mode": self.run.mode, "interrupted": interrupted, "runs": [metrics],
-                   "timing": self.plant_timing, "samples": int(s["t"].size),
+                   "timing": self.plant_timing, "samples": int(s["t"].size), "node_faults": self.node_faults,
                    "wall_time_s": time.monotonic() - self.t_wall0}
         if self.recorder is not None:
             summary["bag"] = {"path": self.p["record_dir"], "counts": dict(self.recorder.counts)}

@@ -59,6 +59,7 @@ class MotionNode(Node):
         self.published = 0
         self.last_ns = None
         self.last_safe_ns = None
+        self.last_js_at = None
         self.latch = FaultLatch(self.get_logger())
         topics = (T.JOINT_STATES, T.ACTUATOR_STATE, T.WRENCH, T.MOTION_INTENT)
         self.sync = StampSynchronizer(topics)
@@ -83,8 +84,10 @@ class MotionNode(Node):
             return
         if self.latch.active and topic == T.JOINT_STATES and (self.last_safe_ns is None or ns > self.last_safe_ns):
             self.safe(ns)  # stale intent: safe until a complete sample shows the intent is back
-        if topic == T.JOINT_STATES and ns not in self.waiting:
-            self.waiting[ns] = time.monotonic()
+        if topic == T.JOINT_STATES:
+            self.last_js_at = time.monotonic()
+            if ns not in self.waiting:
+                self.waiting[ns] = self.last_js_at
         done = self.sync.add(topic, ns, msg)
         if done is None:
             return
@@ -135,8 +138,13 @@ class MotionNode(Node):
         self.pub_state.publish(st)
 
     def watchdog(self):
-        """Measurements without a motion intent for too long: the intent is stale -> safe state."""
+        """Measurements without a motion intent for too long: the intent is stale -> safe state.
+        Realtime, no measurement for too long: the state is stale -> safe command under the last stamp."""
         now = time.monotonic()
+        if (self.run.mode == "realtime" and self.active and self.last_js_at is not None
+                and now - self.last_js_at > self.timeout and not self.latch.active):
+            self.latch.trip(f"measurements stale: none for {(now - self.last_js_at) * 1e3:.1f} ms", kind="stale")
+            self.safe(self.last_ns or 0)
         stale = [s for s, t in self.waiting.items() if now - t > self.timeout]
         if not stale:
             return
