@@ -150,6 +150,8 @@ class MonitorNode(Node):
 
     # ------------------------------------------------------------------ status and end
     def print_status(self):
+        if self.finished:
+            return
         if self.f_n == 0:
             print("[monitor] waiting for the first sample ...", flush=True)
             return
