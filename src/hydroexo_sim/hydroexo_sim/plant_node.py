@@ -122,24 +122,25 @@ class PlantNode(Node):
         m = self.plant.model
         torque = m.actuator_torque(meas.q, meas.p1, meas.p2)
         xL, _, _, _ = m.cylinder_state(meas.q)
-        if self.pub_clock is not None:
-            c = ClockMsg()
-            c.clock = T.to_stamp(ns)
-            self.pub_clock.publish(c)
         js, act, wr = measurement_msgs(ns, meas, torque, m.load_force(meas.p1, meas.p2), xL)
         last = finished or self.k >= self.n_steps
-        if self.p["publish_truth"]:
-            truth = self.plant.truth()
-            self.pub_truth.publish(plant_truth_msg(ns, truth.x_h, truth.x_e, finished=last))
         self.pending_ns = ns
         self.waiting_since = time.monotonic()
         if self.run.mode == "realtime":
             self.sent[ns] = time.perf_counter()
             if len(self.sent) > 2000:  # unanswered for two seconds: missing
                 self.sent.pop(next(iter(self.sent)))
+        # the control loop's inputs first (the intent needs joint states and wrench), the rest after
         self.pub_js.publish(js)
-        self.pub_act.publish(act)
         self.pub_wr.publish(wr)
+        self.pub_act.publish(act)
+        if self.p["publish_truth"]:
+            truth = self.plant.truth()
+            self.pub_truth.publish(plant_truth_msg(ns, truth.x_h, truth.x_e, finished=last))
+        if self.pub_clock is not None:
+            c = ClockMsg()
+            c.clock = T.to_stamp(ns)
+            self.pub_clock.publish(c)
         self.published += 1
 
     def on_command(self, msg: ValveCommand):
