@@ -147,6 +147,7 @@ class HydraulicExoPlant:
         self._t0 = 0.0
         self._u = np.zeros(3)
         self._truth_key, self._truth = None, None
+        self._wrench_of, self._wrench = None, None
         self.fault: PlantFault | None = None
 
     # ------------------------------------------------------------------ state
@@ -272,7 +273,10 @@ class HydraulicExoPlant:
     def interaction_wrench(self) -> np.ndarray:
         """F_hm = K (x_h − x_e) + D̃1 at the current time (3,) [N, N, N m], noise-free."""
         tr = self.truth()
-        return self.model.interaction_force(tr.x_h, tr.x_e) + self.disturbances.d1(self.t)
+        if self._wrench_of is not tr:  # once per sample
+            self._wrench = self.model.params.K * (tr.x_h - tr.x_e) + self.disturbances.d1(self.t)
+            self._wrench_of = tr
+        return self._wrench.copy()
 
     def measure(self) -> Measurements:
         """What the exoskeleton's sensors report now (with measurement noise if configured)."""

@@ -196,6 +196,7 @@ class ArcController:
     def __init__(self, model: ExoModel, gains: ArcGains, dt: float):
         self.model, self.gains, self.dt = model, gains, float(dt)
         self._adaptive = gains.adaptive
+        self._idx, self._idx_o = np.flatnonzero(gains.gamma > 0), np.flatnonzero(gains.gamma_o > 0)
         self.name = "c3" if self._adaptive else "c2"
         self._k = arc_kernel(model)
         self._gains = pack_gains(gains)
@@ -228,7 +229,10 @@ class ArcController:
         # advance the observer and the estimates to the next sample
         self.y = self.y + self.dt * o["y_rate"]
         self.v = self.v + self.dt * o["v_rate"]
-        if self._adaptive:
-            self.theta = projected_euler_step(self.theta, o["theta_rate"], self.dt, self.lo, self.hi)
-            self.theta_o = projected_euler_step(self.theta_o, o["theta_o_rate"], self.dt, self.lo, self.hi)
+        if self._adaptive:  # only the adapted entries move (Γ2, Γo diagonal)
+            i, j = self._idx, self._idx_o
+            self.theta = self.theta.copy()
+            self.theta[i] = projected_euler_step(self.theta[i], o["theta_rate"][i], self.dt, self.lo[i], self.hi[i])
+            self.theta_o = self.theta_o.copy()
+            self.theta_o[j] = projected_euler_step(self.theta_o[j], o["theta_o_rate"][j], self.dt, self.lo[j], self.hi[j])
         return LowLevelOutput(t, u, o["u"], sat, o["z2"], o)

@@ -18,4 +18,6 @@ def projected_euler_step(theta: np.ndarray, rate: np.ndarray, dt: float, lo: np.
     The clip is the sampled-data form of the projection: an Euler step may overshoot a bound
     between samples, and the estimate must stay in Ω_θ at every sample (the ARC assumption).
     """
-    return np.clip(theta + dt * proj(theta, rate, lo, hi), lo, hi)
+    blocked = ((theta >= hi) & (rate > 0.0)) | ((theta <= lo) & (rate < 0.0))
+    new = theta + dt * np.where(blocked, 0.0, rate)
+    return np.minimum(np.maximum(new, lo), hi)  # (np.clip costs more on short vectors)
