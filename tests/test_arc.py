@@ -4,23 +4,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hydroexo_control.controllers import ArcController, ControllerGains, nominal_theta_q
+from hydroexo_control.controllers import ArcController, nominal_theta_q
 from hydroexo_control.controllers.arc import arc_kernel, pack_gains
 from hydroexo_control.controllers.differentiator import DesiredTrajectory
 from hydroexo_control.interfaces import Measurements
-from hydroexo_control.model import ExoModel
 
 RNG = np.random.default_rng(35)
-
-
-@pytest.fixture(scope="module")
-def model():
-    return ExoModel.default()
-
-
-@pytest.fixture(scope="module")
-def gains():
-    return ControllerGains.default()
 
 
 def random_args(model, rng=RNG):

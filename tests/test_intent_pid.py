@@ -4,22 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from hydroexo_control.controllers import ControllerGains, MotionIntentController, PidController
+from hydroexo_control.controllers import MotionIntentController, PidController
 from hydroexo_control.controllers.differentiator import DesiredTrajectory
 from hydroexo_control.interfaces import Measurements
-from hydroexo_control.model import ExoModel
 
 Q0 = np.array([-2.0, 0.5, 0.0])
-
-
-@pytest.fixture(scope="module")
-def model():
-    return ExoModel.default()
-
-
-@pytest.fixture(scope="module")
-def gains():
-    return ControllerGains.default()
 
 
 def meas(t, f, q=Q0):

@@ -4,14 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from hydroexo_control.model import BETA_NAMES, ExoModel, ExoParams, WorkspaceError
+from hydroexo_control.model import BETA_NAMES, ExoParams, WorkspaceError
 
 RNG = np.random.default_rng(20261213)
-
-
-@pytest.fixture(scope="module")
-def model():
-    return ExoModel.default()
 
 
 def workspace_samples(n, spread=0.6, rng=RNG):

@@ -10,11 +10,6 @@ from hydroexo_control.signals import Disturbance, HumanMotion, JointSinusoid
 from hydroexo_sim import HydraulicExoPlant, MeasurementNoise, PlantDisturbances, PlantFault
 
 
-@pytest.fixture(scope="module")
-def model():
-    return ExoModel.default()
-
-
 def make_plant(model, trajectory=JointSinusoid(), **kw):
     plant = HydraulicExoPlant(model, HumanMotion(trajectory, model), **kw)
     plant.reset(trajectory(0.0))

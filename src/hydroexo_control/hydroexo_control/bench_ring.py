@@ -43,7 +43,7 @@ def main(argv=None) -> int:
     ex.add_node(node)
     if role == 0:
         t0 = time.monotonic()
-        while pub.get_subscription_count() < 1 or node.count_publishers(f"/bench_ring/hop0") < 1:
+        while pub.get_subscription_count() < 1 or node.count_publishers("/bench_ring/hop0") < 1:
             ex.spin_once(timeout_sec=0.05)
             if time.monotonic() - t0 > 30:
                 print(json.dumps({"error": "ring not connected"}), flush=True)

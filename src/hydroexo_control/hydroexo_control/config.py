@@ -171,7 +171,7 @@ def read_section(data: Any, schema: Mapping[str, Field], source=None, prefix: st
     return out
 
 
-def readonly_array(x) -> "np.ndarray":
+def readonly_array(x):
     """A float array that cannot be modified in place (parameters are immutable)."""
     import numpy as np
 
