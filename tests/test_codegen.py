@@ -46,3 +46,28 @@ def test_buffered_call_returns_a_copy():
     b = g(np.array([3.0, 4.0]))
     np.testing.assert_array_equal(a, [2.0, 4.0])
     np.testing.assert_array_equal(b, [6.0, 8.0])
+
+
+def test_numpy_function_equals_the_casadi_call_for_every_model_function():
+    """ExoModel calls its functions through NumpyFunction buffers; each output must be exactly the
+    DM result, with matrices in the right (column-major) order and sparse outputs densified."""
+    from hydroexo_control.model.codegen import NumpyFunction
+    from hydroexo_control.model.exo_model import _Callers, compiled as model_functions
+
+    fns = model_functions(ExoModel.default().params)
+    rng = np.random.default_rng(5)
+    for name in _Callers.NAMES:
+        f = getattr(fns, name)
+        fast = NumpyFunction(f)
+        for _ in range(5):
+            args = [rng.uniform(-1, 1, (f.size1_in(i), f.size2_in(i))) for i in range(f.n_in())]
+            ref = f(*args)
+            ref = [ref] if f.n_out() == 1 else ref
+            got = fast(*args)
+            assert len(got) == f.n_out()
+            for r, g in zip(ref, got):
+                r = np.asarray(ca.densify(r).full())
+                np.testing.assert_array_equal(g, r.ravel() if r.shape[1] == 1 else r, err_msg=name)
+        out = fast(*args)[0]
+        out += 1.0  # a returned array is the caller's own: the next call must not change it
+        assert not np.shares_memory(out, fast(*args)[0])

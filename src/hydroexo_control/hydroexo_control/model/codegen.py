@@ -19,7 +19,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-__all__ = ["compiled", "cache_dir", "codegen_enabled", "BufferedFunction"]
+__all__ = ["compiled", "cache_dir", "codegen_enabled", "BufferedFunction", "NumpyFunction"]
 
 _LOADED: dict[str, ca.Function] = {}
 
@@ -90,3 +90,33 @@ class BufferedFunction:
         np.copyto(self.x, x)
         self._eval()
         return self.y.copy()
+
+
+class NumpyFunction:
+    """Call any CasADi function on numpy arrays through bound buffers (no DM conversion).
+
+    Inputs are copied into preallocated arrays, the function is evaluated in place, and each output
+    comes back as a fresh numpy array: shape (n,) for a column, (rows, cols) for a matrix (CasADi
+    stores column-major). Sparse outputs are densified once, at construction. One instance keeps
+    one workspace: it is not thread-safe (every hydroexo node is single-threaded).
+    """
+
+    def __init__(self, f: ca.Function):
+        ins = [ca.SX.sym(f.name_in(i), f.size1_in(i), f.size2_in(i)) for i in range(f.n_in())]
+        outs = f.call(ins)
+        self.function = ca.Function(f.name(), ins, [ca.densify(o) for o in outs])
+        self._in = [np.zeros(f.numel_in(i)) for i in range(f.n_in())]
+        self._out = [np.zeros(f.numel_out(i)) for i in range(f.n_out())]
+        self._shape = [(f.size1_out(i),) if f.size2_out(i) == 1 else (f.size1_out(i), f.size2_out(i))
+                       for i in range(f.n_out())]
+        self._buf, self._eval = self.function.buffer()
+        for i, a in enumerate(self._in):
+            self._buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(self._out):
+            self._buf.set_res(i, memoryview(a))
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for dst, x in zip(self._in, args, strict=True):
+            dst[:] = np.ravel(x, order="F")
+        self._eval()
+        return [y.reshape(s, order="F").copy() if len(s) == 2 else y.copy() for y, s in zip(self._out, self._shape)]

@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 
 from . import equations as eq
+from .codegen import NumpyFunction
 from .params import ExoParams
 
 __all__ = ["ExoModel", "WorkspaceError", "compiled"]
@@ -69,12 +70,18 @@ def compiled(p: ExoParams) -> _Compiled:
     return _compiled_for(_geometry_key(p))
 
 
-def _v(x) -> np.ndarray:
-    return np.asarray(x.full()).ravel() if isinstance(x, ca.DM) else np.asarray(x, dtype=float).ravel()
-
-
 def _m(x) -> np.ndarray:
     return np.asarray(x.full())
+
+
+class _Callers:
+    """NumpyFunction wrappers of the per-sample functions of one :class:`_Compiled`."""
+
+    NAMES = ("pose", "M", "C", "G", "V", "reg", "cyl", "flows", "prates", "tau", "fd")
+
+    def __init__(self, f: _Compiled):
+        for name in self.NAMES:
+            setattr(self, name, NumpyFunction(getattr(f, name)))
 
 
 def _vec3(name: str, x) -> np.ndarray:
@@ -94,6 +101,8 @@ class ExoModel:
     def __init__(self, params: ExoParams):
         self.params = params
         self._f = compiled(params)
+        # numpy-buffer callers (≈ 3 µs instead of ≈ 25 µs through DM): this instance's workspace
+        self._n = _Callers(self._f)
         self._beta = params.beta
         self._beta.setflags(write=False)
 
@@ -124,7 +133,7 @@ class ExoModel:
     # ---------------------------------------------------------------- kinematics
     def contact_pose(self, q) -> np.ndarray:
         """x_e(q) = [p_x (m), p_y (m), φ3 (rad)] of the back-plate contact, MODEL.md §3."""
-        return _v(self._f.pose(_vec3("q", q))[0])
+        return self._n.pose(_vec3("q", q))[0]
 
     def contact_poses(self, Q) -> np.ndarray:
         """x_e for many postures at once: ``Q`` (3, n) -> (3, n) (one compiled call)."""
@@ -135,7 +144,7 @@ class ExoModel:
 
     def contact_jacobian(self, q) -> np.ndarray:
         """J(q) = ∂x_e/∂q (3×3)."""
-        return _m(self._f.pose(_vec3("q", q))[1])
+        return self._n.pose(_vec3("q", q))[1]
 
     def invkine(self, x_e) -> np.ndarray:
         """q = invkine(x_e) (3,) in closed form on the knee-flexed branch q2 > 0.
@@ -165,59 +174,59 @@ class ExoModel:
     # ---------------------------------------------------------------- rigid-body dynamics
     def mass_matrix(self, q, beta=None) -> np.ndarray:
         """M_sp3(q) (3×3) [kg m^2]; ``beta`` defaults to the model's own."""
-        return _m(self._f.M(_vec3("q", q), self._beta if beta is None else beta))
+        return self._n.M(_vec3("q", q), self._beta if beta is None else beta)[0]
 
     def coriolis_matrix(self, q, qd, beta=None) -> np.ndarray:
         """C_sp3(q, q̇) (3×3) [kg m^2/s] (Christoffel form: Ṁ − 2C skew-symmetric)."""
-        return _m(self._f.C(_vec3("q", q), _vec3("qd", qd), self._beta if beta is None else beta))
+        return self._n.C(_vec3("q", q), _vec3("qd", qd), self._beta if beta is None else beta)[0]
 
     def gravity(self, q, beta=None) -> np.ndarray:
         """G_sp3(q) (3,) [N m], the gradient of the potential energy."""
-        return _v(self._f.G(_vec3("q", q), self._beta if beta is None else beta))
+        return self._n.G(_vec3("q", q), self._beta if beta is None else beta)[0]
 
     def potential_energy(self, q, beta=None) -> float:
         """Gravitational potential energy [J], datum at the ankle."""
-        return float(self._f.V(_vec3("q", q), self._beta if beta is None else beta))
+        return float(self._n.V(_vec3("q", q), self._beta if beta is None else beta)[0][0])
 
     def regressor(self, q, qd, qd_r, qdd_r):
         """(f0 (3,), Y (3×7)) with M q̈_r + C(q, q̇) q̇_r + G = f0 + Y β, eq. (3).
 
         f0 is identically zero here: every inertial quantity is in β, the lengths are known.
         """
-        f0, Y = self._f.reg(_vec3("q", q), _vec3("qd", qd), _vec3("qd_r", qd_r), _vec3("qdd_r", qdd_r))
-        return _v(f0), _m(Y)
+        f0, Y = self._n.reg(_vec3("q", q), _vec3("qd", qd), _vec3("qd_r", qd_r), _vec3("qdd_r", qdd_r))
+        return f0, Y
 
     # ---------------------------------------------------------------- hydraulics
     def cylinder_displacement(self, q) -> np.ndarray:
         """x_L(q) = ℓ(q) − ℓ(0) (3,) [m], MODEL.md §4."""
-        return _v(self._f.cyl(_vec3("q", q))[0])
+        return self._n.cyl(_vec3("q", q))[0]
 
     def moment_arm(self, q) -> np.ndarray:
         """h = ∂x_L/∂q (3,) [m/rad], the diagonal of h in (6)."""
-        return _v(self._f.cyl(_vec3("q", q))[1])
+        return self._n.cyl(_vec3("q", q))[1]
 
     def chamber_volumes(self, q):
         """(V1, V2), each (3,) [m^3]."""
-        out = self._f.cyl(_vec3("q", q))
-        return _v(out[2]), _v(out[3])
+        out = self._n.cyl(_vec3("q", q))
+        return out[2], out[3]
 
     def cylinder_state(self, q):
         """(x_L, h, V1, V2), each (3,), in one call (see the single-quantity methods for units)."""
-        return tuple(_v(o) for o in self._f.cyl(_vec3("q", q)))
+        return tuple(self._n.cyl(_vec3("q", q)))
 
     def valve_flows(self, u, p1, p2):
         """(Q1, Q2), each (3,) [m^3/s], the flow law of (1) with its sign switch on u."""
-        Q1, Q2 = self._f.flows(_vec3("u", u), _vec3("p1", p1), _vec3("p2", p2))
-        return _v(Q1), _v(Q2)
+        Q1, Q2 = self._n.flows(_vec3("u", u), _vec3("p1", p1), _vec3("p2", p2))
+        return Q1, Q2
 
     def pressure_rates(self, q, qd, p1, p2, u):
         """(Ṗ1, Ṗ2), each (3,) [Pa/s], eq. (1) without disturbances."""
-        a, b = self._f.prates(_vec3("q", q), _vec3("qd", qd), _vec3("p1", p1), _vec3("p2", p2), _vec3("u", u))
-        return _v(a), _v(b)
+        a, b = self._n.prates(_vec3("q", q), _vec3("qd", qd), _vec3("p1", p1), _vec3("p2", p2), _vec3("u", u))
+        return a, b
 
     def actuator_torque(self, q, p1, p2) -> np.ndarray:
         """τ_act (3,) [N m] = (P1 A1 − P2 A2) ∂x_L/∂q."""
-        return _v(self._f.tau(_vec3("q", q), _vec3("p1", p1), _vec3("p2", p2)))
+        return self._n.tau(_vec3("q", q), _vec3("p1", p1), _vec3("p2", p2))[0]
 
     def load_force(self, p1, p2) -> np.ndarray:
         """P_L = A1 P1 − A2 P2 (3,) [N], below (6)."""
@@ -229,8 +238,8 @@ class ExoModel:
 
     def forward_dynamics(self, q, qd, p1, p2, f_hm) -> np.ndarray:
         """q̈ (3,) [rad/s^2] of the third equation of (1), joint damping included."""
-        return _v(self._f.fd(_vec3("q", q), _vec3("qd", qd), _vec3("p1", p1), _vec3("p2", p2),
-                             _vec3("f_hm", f_hm), self._beta))
+        return self._n.fd(_vec3("q", q), _vec3("qd", qd), _vec3("p1", p1), _vec3("p2", p2),
+                          _vec3("f_hm", f_hm), self._beta)[0]
 
     # ---------------------------------------------------------------- convenience
     def static_chamber1_pressure(self, q, p2) -> np.ndarray:
