@@ -28,10 +28,13 @@ def _vals(v):
     return np.array([np.nan if x is None else x for x in v], dtype=float)
 
 
-@pytest.mark.parametrize("scenario,high,low,duration", [("set3", "farc", "c3", 0.6), ("set1", "none", "c1", 0.4)])
-def test_lockstep_run_equals_the_batch_runner(tmp_path, scenario, high, low, duration):
+@pytest.mark.parametrize("scenario,high,low,duration,layout", [("set3", "farc", "c3", 0.6, "single"),
+                                                                ("set1", "none", "c1", 0.4, "separate"),
+                                                                ("set3", "fdrc", "c2", 0.3, "composed")])
+def test_lockstep_run_equals_the_batch_runner(tmp_path, scenario, high, low, duration, layout):
+    """Whatever the process layout, the graph computes exactly what the batch runner computes."""
     r, out = bringup(tmp_path, "--scenario", scenario, "--high-level", high, "--low-level", low,
-                     "--duration", str(duration), "--no-record")
+                     "--duration", str(duration), "--no-record", "--layout", layout)
     assert r.returncode == 0, r.stdout + r.stderr
     summary = json.loads((out / "summary.json").read_text())
     got = summary["runs"][0]
@@ -41,23 +44,27 @@ def test_lockstep_run_equals_the_batch_runner(tmp_path, scenario, high, low, dur
     for k in KEYS:
         np.testing.assert_allclose(_vals(got[k]), _vals(want[k]), rtol=1e-6, atol=0, equal_nan=True, err_msg=k)
     assert summary["samples"] == round(duration / 1e-3) + 1
-    # every node exited cleanly and none is left behind
+    from hydroexo_control.bringup import LAYOUTS
+
+    assert set(summary["processes"]) == set(LAYOUTS[layout])
+    # every process exited cleanly and none is left behind
     for name, p in summary["processes"].items():
         assert p["exit_code"] == 0, (name, p)
         assert not alive(p["pid"]), name
 
 
-def test_a_node_that_fails_to_start_is_named(tmp_path):
+@pytest.mark.parametrize("layout,process", [("separate", "hydroexo_motion"), ("single", "hydroexo_all")])
+def test_a_node_that_fails_to_start_is_named(tmp_path, layout, process):
     base = yaml.safe_load((ROOT / "config/ros/hydroexo.yaml").read_text())
     base["hydroexo_motion"] = {"ros__parameters": {"bogus_gain": 1.0}}
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(base))
     r, out = bringup(tmp_path, "--params", str(bad), "--scenario", "set1", "--duration", "0.2", "--no-record",
-                     timeout=60)
+                     "--layout", layout, timeout=60)
     assert r.returncode != 0
-    assert "hydroexo_motion" in r.stderr and "exited during start-up" in r.stderr
-    log = (out / "logs" / "hydroexo_motion.log").read_text()
-    assert "bogus_gain" in log and "unknown parameter" in log
+    assert process in r.stderr and "exited during start-up" in r.stderr
+    log = (out / "logs" / f"{process}.log").read_text()
+    assert "[hydroexo_motion] error" in log and "bogus_gain" in log and "unknown parameter" in log
     summary = json.loads((out / "summary.json").read_text())
     assert all(not alive(p["pid"]) for p in summary["processes"].values())
 
@@ -74,7 +81,7 @@ def test_sigterm_stops_the_graph_cleanly_and_writes_the_summary(tmp_path):
     env = ros_env(tmp_path)
     with Procs() as procs:
         p = procs.start(["-m", "hydroexo_control.bringup", "--out", str(out), "--quiet", "--scenario", "set3",
-                         "--duration", "30", "--no-record"], env)
+                         "--low-level", "c2", "--duration", "16", "--no-record"], env)
         t0 = time.monotonic()
         while not (out / "logs").exists() or time.monotonic() - t0 < 6:
             time.sleep(0.2)
@@ -129,3 +136,8 @@ def test_the_bag_holds_every_topic_with_one_message_per_sample(tmp_path):
     assert stamps("/hydroexo/valve_command") == stamps("/hydroexo/joint_states")  # each command answers its sample
     summary = json.loads((out / "summary.json").read_text())
     assert summary["bag"]["recovered"] is False and summary["bag"]["counts"] == counts
+    # the log time is each message's receive time (as rosbag2's), not the time the monitor took it:
+    # it takes them in batches, which would give many messages the same time
+    log_times = [t for t, _ in msgs["/hydroexo/joint_states"]]
+    assert len(set(log_times)) == len(log_times)
+    assert stamps("/hydroexo/joint_states") == sorted(stamps("/hydroexo/joint_states"))

@@ -212,7 +212,7 @@ def test_a_killed_node_stops_the_graph_and_the_bag_keeps_what_was_recorded(tmp_p
     from hydroexo_control.bag import bag_info
 
     env = ros_env(tmp_path)
-    out, cmd = _bringup(tmp_path, ["--scenario", "set3", "--duration", "60"], env)
+    out, cmd = _bringup(tmp_path, ["--scenario", "set3", "--duration", "60", "--layout", "separate"], env)
     with Procs() as procs:
         p = procs.start(cmd[1:], env)
         t0 = time.monotonic()
@@ -236,7 +236,8 @@ def test_a_killed_node_stops_the_graph_and_the_bag_keeps_what_was_recorded(tmp_p
     assert p.returncode == 1, text
     assert f"node {victim} died" in text
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["died"]["node"] == victim and summary["died"]["exit_code"] == -9
+    assert summary["died"]["process"] == victim and summary["died"]["nodes"] == [victim]
+    assert summary["died"]["exit_code"] == -9
     assert t_done - t_kill < 30  # no hang: noticed (50 ms polling), the others stopped cleanly
     assert all(not alive(q["pid"]) for q in summary["processes"].values())
     info = bag_info(out / "bag")   # readable (recovered if the recorder was the victim)

@@ -1,10 +1,10 @@
 """python -m hydroexo_control.bringup — start the hydroexo ROS 2 graph, run it, stop it cleanly.
 
-Starts the plant, intent, motion and monitor nodes as separate processes with one generated
-``ros__parameters`` file (saved with the results), waits until every node is up, runs for the
-duration, and stops everything. Results go to ``--out`` (default ``results/bringup/<time>-<run>``):
+Starts the plant, intent, motion and monitor nodes — in one process, or in several (``--layout``) —
+with one generated ``ros__parameters`` file (saved with the results), waits until every node is
+up, runs for the duration, and stops everything. Results go to ``--out`` (default ``results/bringup/<time>-<run>``):
 ``summary.json`` (the experiment runner's metrics plus timing and process statistics), the bag
-(``bag/``, MCAP), ``params.yaml`` and one log per node. Ctrl-C or SIGTERM stops the graph cleanly
+(``bag/``, MCAP), ``params.yaml`` and one log per process. Ctrl-C or SIGTERM stops the graph cleanly
 and still writes the summary for the time run. Exit code 0 on success, non-zero on any failure.
 """
 from __future__ import annotations
@@ -25,15 +25,35 @@ import yaml
 
 from .config import ConfigError, config_path, load_yaml
 
-__all__ = ["main", "NODES"]
+__all__ = ["main", "NODES", "LAYOUTS"]
 
-#: name -> python module; started in this order (the plant last: it waits for its subscribers).
+#: node name -> python module
 NODES = {
     "hydroexo_monitor": "hydroexo_control.nodes.monitor_node",
     "hydroexo_motion": "hydroexo_control.nodes.motion_node",
     "hydroexo_intent": "hydroexo_control.nodes.intent_node",
     "hydroexo_plant": "hydroexo_sim.plant_node",
 }
+_COMPOSE = "hydroexo_control.nodes.compose"
+#: layout -> process name -> (command after ``python -m``, the nodes it hosts); started in this
+#: order (the plant last: it waits for its subscribers). The nodes, their names, parameters and
+#: topics are the same in every layout; only the processes differ. "single" hosts all four on one
+#: executor (a component container): every message stays in the process, the only layout that
+#: keeps up with 1 kHz on a 2-core machine (README, Performance). "composed" is the deployment
+#: shape (the machine's driver, the controllers together, the monitor); "separate" isolates every
+#: node (a crash takes only its own process).
+LAYOUTS = {
+    "separate": {name: ([module], [name]) for name, module in NODES.items()},
+    "composed": {
+        "hydroexo_monitor": ([NODES["hydroexo_monitor"]], ["hydroexo_monitor"]),
+        "hydroexo_controllers": ([_COMPOSE, "intent", "motion"], ["hydroexo_intent", "hydroexo_motion"]),
+        "hydroexo_plant": ([NODES["hydroexo_plant"]], ["hydroexo_plant"]),
+    },
+    "single": {
+        "hydroexo_all": ([_COMPOSE, "monitor", "intent", "motion", "plant"], list(NODES)),
+    },
+}
+DEFAULT_LAYOUT = "single"
 
 
 class GraphError(RuntimeError):
@@ -57,6 +77,9 @@ def _parse(argv):
     ap.add_argument("--params", type=Path, default=None,
                     help="base ros__parameters file (default: config/ros/hydroexo.yaml)")
     ap.add_argument("--startup-timeout", type=float, default=30.0, help="seconds to wait for all nodes [s]")
+    ap.add_argument("--layout", choices=tuple(LAYOUTS), default=DEFAULT_LAYOUT,
+                    help="processes: all nodes in one (single), plant | intent+motion | monitor (composed), "
+                         f"one per node (separate); default {DEFAULT_LAYOUT}")
     ap.add_argument("--quiet", action="store_true", help="no live status line")
     return ap.parse_args(argv)
 
@@ -102,13 +125,14 @@ def _params_file(args, out: Path) -> Path:
 
 
 class Child:
-    """One node process; its output goes to OUT/logs/<name>.log (the monitor's also to the terminal)."""
+    """One process hosting ``nodes``; its output goes to OUT/logs/<name>.log (the monitor's also to
+    the terminal)."""
 
-    def __init__(self, name: str, module: str, params: Path, env: dict, log_dir: Path, echo: bool):
-        self.name = name
+    def __init__(self, name: str, command: list, nodes: list, params: Path, env: dict, log_dir: Path, echo: bool):
+        self.name, self.nodes = name, list(nodes)
         self.log_path = log_dir / f"{name}.log"
         self.log = open(self.log_path, "wb")
-        cmd = [sys.executable, "-m", module, "--ros-args", "--params-file", str(params)]
+        cmd = [sys.executable, "-m", *command, "--ros-args", "--params-file", str(params)]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE if echo else self.log, stderr=subprocess.STDOUT,
                                      env=env, start_new_session=True)
         self.returncode = None
@@ -152,13 +176,16 @@ class Child:
 
 
 class Graph:
-    def __init__(self, params: Path, out: Path, env: dict, echo_monitor: bool):
+    def __init__(self, params: Path, out: Path, env: dict, echo_monitor: bool, layout: str = DEFAULT_LAYOUT):
         self.children: dict[str, Child] = {}
         log_dir = out / "logs"
         log_dir.mkdir(parents=True, exist_ok=True)
-        for name, module in NODES.items():
-            self.children[name] = Child(name, module, params, env, log_dir, echo=(name == "hydroexo_monitor"
-                                                                                  and echo_monitor))
+        for name, (command, nodes) in LAYOUTS[layout].items():
+            self.children[name] = Child(name, command, nodes, params, env, log_dir,
+                                        echo=("hydroexo_monitor" in nodes and echo_monitor))
+
+    def process_of(self, node: str) -> Child:
+        return next(c for c in self.children.values() if node in c.nodes)
 
     def wait_up(self, timeout: float, env: dict) -> None:
         """Until every node is visible in the ROS graph; a process that exits first is an error."""
@@ -172,14 +199,16 @@ class Graph:
             while True:
                 for c in self.children.values():
                     if c.poll() is not None and c.returncode not in (0, 4):  # 4: plant fault (a result)
-                        raise GraphError(f"node {c.name} exited during start-up (code {c.returncode}); "
+                        raise GraphError(f"{_what(c)} exited during start-up (code {c.returncode}); "
                                          f"log {c.log_path}:\n{c.tail()}")
                 names = set(node.get_node_names())
-                missing = [n for n, c in self.children.items() if n not in names and c.returncode is None]
+                missing = [n for c in self.children.values() if c.returncode is None for n in c.nodes
+                           if n not in names]
                 if not missing:
                     return
                 if time.monotonic() - t0 > timeout:
-                    raise GraphError(f"node(s) {', '.join(missing)} not up after {timeout:g} s; see {self.children[missing[0]].log_path}")
+                    raise GraphError(f"node(s) {', '.join(missing)} not up after {timeout:g} s; "
+                                     f"see {self.process_of(missing[0]).log_path}")
                 time.sleep(0.1)
         finally:
             node.destroy_node()
@@ -200,7 +229,7 @@ class Graph:
 def _merge_summary(out: Path, graph: Graph, extra: dict) -> dict | None:
     path = out / "summary.json"
     summary = json.loads(path.read_text()) if path.is_file() else {"runs": [], "note": "the monitor wrote no summary"}
-    summary["processes"] = {n: {"pid": c.proc.pid, "exit_code": c.returncode, "cpu_s": c.cpu_s}
+    summary["processes"] = {n: {"pid": c.proc.pid, "nodes": c.nodes, "exit_code": c.returncode, "cpu_s": c.cpu_s}
                             for n, c in graph.children.items()}
     wall = summary.get("wall_time_s")
     if wall:
@@ -237,13 +266,14 @@ def main(argv=None) -> int:
         stop_requested.append(signum)
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    graph = Graph(params, out, env, echo_monitor=not args.quiet)
+    graph = Graph(params, out, env, echo_monitor=not args.quiet, layout=args.layout)
     code, extra = 0, {}
     try:
         graph.wait_up(args.startup_timeout, env)
         t_start = time.monotonic()
-        print(f"[bringup] all {len(NODES)} nodes up", flush=True)
-        plant, monitor = graph.children["hydroexo_plant"], graph.children["hydroexo_monitor"]
+        print(f"[bringup] all {len(NODES)} nodes up ({len(graph.children)} processes, layout {args.layout})",
+              flush=True)
+        plant, monitor = graph.process_of("hydroexo_plant"), graph.process_of("hydroexo_monitor")
         while True:
             if stop_requested:
                 extra["stopped_by"] = signal.Signals(stop_requested[0]).name
@@ -251,13 +281,13 @@ def main(argv=None) -> int:
                 break
             died = [c for c in graph.children.values() if c.poll() is not None and c is not plant
                     and c is not monitor and c.returncode != 0]
-            if monitor.poll() is not None and monitor.returncode != 0:
+            if monitor is not plant and monitor.poll() is not None and monitor.returncode != 0:
                 died.append(monitor)
             if died:
                 c = died[0]
-                extra["died"] = {"node": c.name, "exit_code": c.returncode,
+                extra["died"] = {"process": c.name, "nodes": c.nodes, "exit_code": c.returncode,
                                  "noticed_after_start_s": round(c.ended_at - t_start, 3)}
-                print(f"[bringup] node {c.name} died (exit code {c.returncode}); stopping the graph", file=sys.stderr)
+                print(f"[bringup] {_what(c)} died (exit code {c.returncode}); stopping the graph", file=sys.stderr)
                 code = 1
                 break
             if plant.poll() is not None:
@@ -266,7 +296,7 @@ def main(argv=None) -> int:
                 while monitor.poll() is None and time.monotonic() - t0 < 10.0 and not stop_requested:
                     time.sleep(0.05)
                 if plant.returncode not in (0, 4):  # 4: a plant fault, reported in the summary
-                    extra["died"] = {"node": plant.name, "exit_code": plant.returncode}
+                    extra["died"] = {"process": plant.name, "nodes": plant.nodes, "exit_code": plant.returncode}
                     code = 1
                 elif plant.returncode == 4:
                     code = 3
@@ -292,6 +322,13 @@ def main(argv=None) -> int:
     if code == 3:
         print("[bringup] the plant reported a fault (see summary.json)", file=sys.stderr)
     return code
+
+
+def _what(c: Child) -> str:
+    """"node hydroexo_plant", or "process hydroexo_controllers (nodes hydroexo_intent, hydroexo_motion)"."""
+    if c.nodes == [c.name]:
+        return f"node {c.name}"
+    return f"process {c.name} (nodes {', '.join(c.nodes)})"
 
 
 def _finish_bag(bag_dir: Path) -> dict:

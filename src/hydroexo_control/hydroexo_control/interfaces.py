@@ -5,6 +5,7 @@ the ROS messages of the node graph carry the same fields (see README, "Hardware 
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,22 +44,30 @@ def validate_measurements(m: Measurements, p_max: float, t_prev: float | None = 
     ``pressures``). With ``model`` (an ExoModel) the posture must be in the workspace: knee flexed,
     0 < q2 < π, and every cylinder on the working side of its dead point (moment arm > 0).
     """
+    names = ("q", "qd", "p1", "p2", "f_hm") if pressures else ("q", "qd", "f_hm")
+    arrays = [np.asarray(getattr(m, name), dtype=float) for name in names]
+    # fast path (every sample): one test over everything; the slow path below names the culprit
+    if all(a.shape == (3,) for a in arrays) and math.isfinite(m.t) and (t_prev is None or m.t >= t_prev):
+        stacked = np.concatenate(arrays)
+        p = stacked[6:12] if pressures else stacked[:0]
+        q1 = stacked[1]
+        if (np.isfinite(stacked).all() and (p >= 0.0).all() and (p <= p_max).all()
+                and (model is None or (0.0 < q1 < math.pi and (model.moment_arm(stacked[0:3]) > 0.0).all()))):
+            return
     if not np.isfinite(m.t):
         raise MeasurementError(f"stamp is not finite: {m.t!r}")
     if t_prev is not None and m.t < t_prev:
         raise MeasurementError(f"stamp went backwards: {m.t:.6f} s after {t_prev:.6f} s")
-    for name in ("q", "qd", "p1", "p2", "f_hm") if pressures else ("q", "qd", "f_hm"):
-        a = np.asarray(getattr(m, name))
+    for name, a in zip(names, arrays):
         if a.shape != (3,):
             raise MeasurementError(f"{name} must have 3 elements, got shape {a.shape}")
         if not np.all(np.isfinite(a)):
             raise MeasurementError(f"{name} is not finite: {a.tolist()}")
-    for name in ("p1", "p2") if pressures else ():
-        a = np.asarray(getattr(m, name))
-        if np.any(a < 0.0) or np.any(a > p_max):
+    for name, a in zip(names, arrays):
+        if name in ("p1", "p2") and (np.any(a < 0.0) or np.any(a > p_max)):
             raise MeasurementError(f"{name} outside [0, {p_max:g}] Pa: {a.tolist()}")
     if model is not None:
-        q = np.asarray(m.q)
+        q = arrays[0]
         if not 0.0 < q[1] < np.pi:
             raise MeasurementError(f"posture outside the workspace: knee q2 = {q[1]:.4f} rad not in (0, π)")
         h = model.moment_arm(q)

@@ -48,6 +48,8 @@ SCHEMA = COMMON | {
 
 
 class PlantNode(Node):
+    ends_run = True  # the process hosting it may end when it is finished
+
     def __init__(self):
         super().__init__("hydroexo_plant", automatically_declare_parameters_from_overrides=True)
         self.p = read_node_parameters(self, SCHEMA)

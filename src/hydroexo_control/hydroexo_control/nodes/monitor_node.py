@@ -27,12 +27,18 @@ from ..experiments.metrics import run_metrics
 from ..ros import topics as T
 from ..ros.params import COMMON, read_node_parameters
 from ..ros.run_config import resolve_run
-from ..ros.runtime import run_node
+from ..ros.runtime import hosted_nodes, run_node
 
 SCHEMA = COMMON | {
     "record_dir": Field("str", "rosbag2 (MCAP) output folder; empty = do not record", default=""),
     "summary_path": Field("str", "where to write summary.json; empty = do not write", default=""),
     "status_period_s": Field("float", "status line period [s] (wall clock); 0 = silent", ge=0.0, default=1.0),
+    "drain_period_s": Field("float", "how often the queued messages are taken and recorded [s] (wall clock); "
+                            "short, so that sharing a process with the control loop it never blocks it "
+                            "for long; the readers keep 5000 samples", gt=0.0, le=2.0, default=0.002),
+    "niceness": Field("int", "added to the process's nice value at start (0: unchanged), so that on a small "
+                      "machine the control loop wins the CPU over recording; only applied when the "
+                      "monitor has a process of its own", ge=0, le=19, default=10),
 }
 
 _TYPES = {T.JOINT_STATES: JointState, T.ACTUATOR_STATE: ActuatorState, T.WRENCH: WrenchStamped,
@@ -41,6 +47,8 @@ _TYPES = {T.JOINT_STATES: JointState, T.ACTUATOR_STATE: ActuatorState, T.WRENCH:
 
 
 class MonitorNode(Node):
+    ends_run = True  # the process hosting it may end when it is finished
+
     def __init__(self):
         super().__init__("hydroexo_monitor", automatically_declare_parameters_from_overrides=True)
         self.p = read_node_parameters(self, SCHEMA)
@@ -65,22 +73,39 @@ class MonitorNode(Node):
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.t_wall0 = time.monotonic()
         self._status_last = (0, time.monotonic())
-        for topic, typ in _TYPES.items():
-            self.create_subscription(typ, topic, lambda data, topic=topic: self.on_raw(topic, data), T.QOS_RECORD,
-                                     raw=True)
+        if self.p["niceness"] and hosted_nodes() == ["hydroexo_monitor"]:  # never the control loop's process
+            os.nice(self.p["niceness"])
+        # The readers live on a tap node that no executor spins: nothing wakes this process per
+        # message (at 1 kHz that is ~7000 wake-ups/s); a timer takes whatever queued, in stamp order
+        # per topic, every drain period.
+        self.tap = Node("hydroexo_monitor_tap", context=self.context, start_parameter_services=False)
+        self.readers = [(topic, self.tap.create_subscription(typ, topic, lambda _m: None, T.QOS_RECORD, raw=True))
+                        for topic, typ in _TYPES.items()]
+        self.create_timer(self.p["drain_period_s"], self.drain, clock=self.wall)
         if self.p["status_period_s"] > 0:
             self.create_timer(self.p["status_period_s"], self.print_status, clock=self.wall)
         self.create_timer(0.2, self.check_final, clock=self.wall)
 
     # ------------------------------------------------------------------ data
-    def on_raw(self, topic: str, data: bytes):
+    def drain(self):
+        """Take every queued message of every reader (raw CDR bytes) and hand them to :meth:`on_raw`
+        in the order they were received (the bag's log time is the DDS receive time, as rosbag2's)."""
+        batch = []
+        for topic, sub in self.readers:
+            while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
+                batch.append((taken[1]["received_timestamp"], topic, taken[0]))
+        batch.sort(key=lambda m: m[0])
+        for recv_ns, topic, data in batch:
+            self.on_raw(topic, data, recv_ns)
+
+    def on_raw(self, topic: str, data: bytes, recv_ns: int):
         """Record, and keep the bytes: messages are decoded in bulk at the end (a 1 kHz graph sends
         ~7000 messages/s, and decoding them live would cost the monitor most of a core). Only the
         wrench (running RMS), the plant truth (end of run) and diagnostics are decoded live."""
         if self.finished:  # the summary is written and the bag closed: late messages are not part of the run
             return
         if self.recorder is not None:
-            self.recorder.write(topic, data, self.get_clock().now().nanoseconds)
+            self.recorder.write(topic, data, recv_ns)
         if topic == T.WRENCH:
             msg = deserialize_message(data, WrenchStamped)
             f = (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z)
@@ -209,7 +234,9 @@ class MonitorNode(Node):
                   + (f" fault: {self.fault}" if self.fault else ""), flush=True)
 
     def close(self):
+        self.drain()
         self.finalize(interrupted=self.final_stamp is None)
+        self.tap.destroy_node()
 
 
 def _num(v: str):

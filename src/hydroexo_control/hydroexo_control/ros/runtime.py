@@ -1,7 +1,10 @@
-"""The process side of a node: init, spin until the node says it is finished, clean exit.
+"""The process side of nodes: init, spin until the nodes say they are finished, clean exit.
 
-Ctrl-C and SIGTERM (rclpy's signal handlers) end the spin; the node's ``close()`` then runs
-before the executor is shut down (EventsExecutor must be shut down before destroying nodes).
+One process may host several nodes on one executor (``run_nodes``), the rclpy form of a ROS 2
+component container: messages between them then stay inside the process (Fast DDS delivers
+intra-process without a transport or a thread wake-up). Ctrl-C and SIGTERM (rclpy's signal
+handlers) end the spin; each node's ``close()`` then runs before the executor is shut down
+(EventsExecutor must be shut down before destroying nodes).
 """
 from __future__ import annotations
 
@@ -13,35 +16,59 @@ from rclpy.executors import ExternalShutdownException
 
 from ..config import ConfigError
 
-__all__ = ["run_node"]
+__all__ = ["run_node", "run_nodes", "hosted_nodes"]
+
+_HOSTED: list[str] = []
+
+
+def hosted_nodes() -> list[str]:
+    """Names of the nodes this process hosts (set by :func:`run_nodes` before they are created)."""
+    return list(_HOSTED)
 
 
 def run_node(factory, name: str, args=None) -> int:
     """Create the node with ``factory()``, spin it, return its exit code (2: bad parameters)."""
+    return run_nodes([(factory, name)], args)
+
+
+def run_nodes(factories, args=None) -> int:
+    """Create every ``(factory, name)`` node in one process and spin them on one executor until a
+    signal or, if some of them end the run by themselves (``ends_run``: the plant, the monitor),
+    until all of those say ``finished``. The exit code is the first non-zero node exit code, 2 if
+    a node rejected its parameters (its name is printed)."""
     rclpy.init(args=args)
-    try:
-        node = factory()
-    except (ConfigError, ValueError) as exc:
-        print(f"[{name}] error: {exc}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        return 2
+    _HOSTED[:] = [name for _, name in factories]
+    nodes = []
+    for factory, name in factories:
+        try:
+            nodes.append(factory())
+        except (ConfigError, ValueError) as exc:
+            print(f"[{name}] error: {exc}", file=sys.stderr, flush=True)
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown()
+            return 2
     from rclpy.experimental import EventsExecutor
 
     executor = EventsExecutor()
-    executor.add_node(node)
+    for node in nodes:
+        executor.add_node(node)
+    ending = [node for node in nodes if getattr(node, "ends_run", False)] or nodes
     try:
-        while rclpy.ok() and not node.finished:
+        while rclpy.ok() and not all(node.finished for node in ending):
             executor.spin_once(timeout_sec=0.1)
-        t_end = time.monotonic() + getattr(node, "linger_s", 0.3)
+        t_end = time.monotonic() + max(getattr(node, "linger_s", 0.3) for node in nodes)
         while rclpy.ok() and time.monotonic() < t_end:  # let the last messages leave
             executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         try:
-            node.close()
+            for node in nodes:
+                node.close()
         finally:
             executor.shutdown()
-            node.destroy_node()
+            for node in nodes:
+                node.destroy_node()
             rclpy.try_shutdown()
-    return int(node.exit_code)
+    return next((int(node.exit_code) for node in nodes if node.exit_code), 0)
