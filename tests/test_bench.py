@@ -13,7 +13,10 @@ def test_quick_bench_reports_every_quantity(tmp_path, capsys):
         assert v["median_us"] > 0 and v["p99_us"] >= v["median_us"] and v["n"] == 300
     assert len(res["batch"]["runs"]) == 10 and res["batch"]["all_sets_wall_s"] > 0
     assert all(r["realtime_factor"] > 0 for r in res["batch"]["runs"].values())
-    ros = res["ros"]
+    from hydroexo_control.bringup import DEFAULT_LAYOUT
+
+    assert set(res["ros"]) == {DEFAULT_LAYOUT}
+    ros = res["ros"][DEFAULT_LAYOUT]
     assert ros["lockstep"]["periods_per_s"] > 0
     assert ros["bare_ring_3_hops"]["rate_hz"] > 0 and ros["bare_ring_3_hops"]["loop_ms_p50"] > 0
     assert "rate_hz" in ros["realtime"] and "latency_ms_p99" in ros["realtime"]

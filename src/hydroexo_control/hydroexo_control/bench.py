@@ -103,6 +103,11 @@ def _env(tmp: Path) -> dict:
     return env
 
 
+#: the bare ring laid out like each bringup layout: the plant's, intent's and motion's hops
+#: (plant -> intent -> motion -> plant) in the processes that host those nodes
+RING_LAYOUTS = {"single": ["0,1,2"], "composed": ["0", "1,2"], "separate": ["0", "1", "2"]}
+
+
 def _bringup(tmp: Path, name: str, args, env) -> dict:
     out = tmp / name
     subprocess.run([sys.executable, "-m", "hydroexo_control.bringup", "--out", str(out), "--quiet", "--no-record",
@@ -112,10 +117,12 @@ def _bringup(tmp: Path, name: str, args, env) -> dict:
     return {"timing": s.get("timing", {}), "cpu_cores_per_node": procs, "stable": (s.get("runs") or [{}])[0].get("stable")}
 
 
-def _ring(tmp: Path, hops: int, seconds: float, env) -> dict:
-    procs = [subprocess.Popen([sys.executable, "-m", "hydroexo_control.bench_ring", str(r), str(hops), str(seconds)],
+def _ring(tmp: Path, layout: str, seconds: float, env) -> dict:
+    groups = RING_LAYOUTS[layout]
+    hops = sum(len(g.split(",")) for g in groups)
+    procs = [subprocess.Popen([sys.executable, "-m", "hydroexo_control.bench_ring", g, str(hops), str(seconds)],
                               env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-             for r in range(hops - 1, -1, -1)]
+             for g in reversed(groups)]  # the group with node 0 last: it waits for the others
     try:
         out, _ = procs[-1].communicate(timeout=120 + seconds)
         return json.loads(out.strip().splitlines()[-1])
@@ -130,31 +137,40 @@ def _ring(tmp: Path, hops: int, seconds: float, env) -> dict:
                 p.wait()
 
 
-def ros_graph(lockstep_s: float, realtime_s: float, ring_s: float, repeats: int) -> dict:
-    """Lockstep throughput, realtime timing and the bare 3-hop ring, ``repeats`` times each (medians)."""
+def ros_graph(lockstep_s: float, realtime_s: float, ring_s: float, repeats: int, layouts) -> dict:
+    """For every process layout: lockstep throughput, realtime timing and the bare 3-hop ring laid
+    out the same way, ``repeats`` times each, interleaved (medians)."""
+    out = {}
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         env = _env(tmp)
-        lock, rt, ring = [], [], []
-        for i in range(repeats):
-            lock.append(_bringup(tmp, f"lock{i}", ["--duration", str(lockstep_s)], env))
-            rt.append(_bringup(tmp, f"rt{i}", ["--mode", "realtime", "--duration", str(realtime_s)], env))
-            ring.append(_ring(tmp, 3, ring_s, env))
+        for layout in layouts:
+            lock, rt, ring = [], [], []
+            for i in range(repeats):
+                lay = ["--layout", layout]
+                lock.append(_bringup(tmp, f"lock-{layout}{i}", ["--duration", str(lockstep_s), *lay], env))
+                rt.append(_bringup(tmp, f"rt-{layout}{i}", ["--mode", "realtime", "--duration", str(realtime_s), *lay],
+                                   env))
+                ring.append(_ring(tmp, layout, ring_s, env))
+            out[layout] = _layout_result(lock, rt, ring)
+    return out
 
+
+def _layout_result(lock, rt, ring) -> dict:
     def med(rows, key, sub="timing"):
         vals = [r[sub].get(key) if sub else r.get(key) for r in rows]
         vals = [v for v in vals if isinstance(v, (int, float))]
         return statistics.median(vals) if vals else None
 
-    out = {"lockstep": {"periods_per_s": med(lock, "rate_hz"), "repeats": lock},
+    res = {"lockstep": {"periods_per_s": med(lock, "rate_hz"), "repeats": lock},
            "realtime": {k: med(rt, k) for k in ("rate_hz", "latency_ms_p50", "latency_ms_p99", "latency_ms_max",
                                                "late", "missing", "stale_ticks", "steps")},
            "realtime_runs": rt,
            "bare_ring_3_hops": {k: med(ring, k, None) for k in ("rate_hz", "loop_ms_p50", "loop_ms_p99", "loop_ms_max")},
            "bare_ring_runs": ring}
-    rp99, bp99 = out["realtime"]["latency_ms_p99"], out["bare_ring_3_hops"]["loop_ms_p99"]
-    out["latency_p99_ratio_to_bare_ring"] = (rp99 / bp99) if rp99 and bp99 else None
-    return out
+    rp99, bp99 = res["realtime"]["latency_ms_p99"], res["bare_ring_3_hops"]["loop_ms_p99"]
+    res["latency_p99_ratio_to_bare_ring"] = (rp99 / bp99) if rp99 and bp99 else None
+    return res
 
 
 def machine() -> dict:
@@ -175,17 +191,18 @@ def _table(res: dict) -> str:
                   f"{b['all_sets_wall_s']:.1f} s wall"]
     for k, v in b["runs"].items():
         lines.append(f"  {k:<24} real-time factor {v['realtime_factor']:6.2f}  ({v['simulated_s']:.2f} s in {v['wall_s']:.2f} s)")
-    g = res.get("ros")
-    if g:
+    nan = float("nan")
+    for layout, g in (res.get("ros") or {}).items():
         rt, ring = g["realtime"], g["bare_ring_3_hops"]
-        lines += ["", f"ROS lockstep: {g['lockstep']['periods_per_s'] or float('nan'):.0f} control periods/s",
-                  f"ROS realtime: {rt['rate_hz'] or float('nan'):.0f} Hz, sense-to-actuate p50 {rt['latency_ms_p50'] or float('nan'):.2f} ms, "
-                  f"p99 {rt['latency_ms_p99'] or float('nan'):.2f} ms, max {rt['latency_ms_max'] or float('nan'):.2f} ms, "
+        lines += ["", f"ROS graph, layout {layout} ({' | '.join(RING_LAYOUTS[layout])} for plant,intent,motion)",
+                  f"  lockstep: {g['lockstep']['periods_per_s'] or nan:.0f} control periods/s",
+                  f"  realtime: {rt['rate_hz'] or nan:.0f} Hz, sense-to-actuate p50 {rt['latency_ms_p50'] or nan:.2f} ms, "
+                  f"p99 {rt['latency_ms_p99'] or nan:.2f} ms, max {rt['latency_ms_max'] or nan:.2f} ms, "
                   f"late {rt['late']}, missing {rt['missing']}",
-                  f"bare rclpy 3-hop ring: {ring['rate_hz'] or float('nan'):.0f} Hz, loop p50 {ring['loop_ms_p50'] or float('nan'):.2f} ms, "
-                  f"p99 {ring['loop_ms_p99'] or float('nan'):.2f} ms; p99 ratio graph/ring "
-                  f"{g['latency_p99_ratio_to_bare_ring'] or float('nan'):.2f}",
-                  "CPU per node (realtime, median run): " + json.dumps(g["realtime_runs"][0]["cpu_cores_per_node"])]
+                  f"  bare rclpy 3-hop ring, same layout: {ring['rate_hz'] or nan:.0f} Hz, loop p50 "
+                  f"{ring['loop_ms_p50'] or nan:.2f} ms, p99 {ring['loop_ms_p99'] or nan:.2f} ms; p99 ratio graph/ring "
+                  f"{g['latency_p99_ratio_to_bare_ring'] or nan:.2f}",
+                  "  CPU per process (realtime, first run, cores): " + json.dumps(g["realtime_runs"][0]["cpu_cores_per_node"])]
     return "\n".join(lines)
 
 
@@ -195,14 +212,22 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="a few seconds in all (CI)")
     ap.add_argument("--out", type=Path, help="write the results as JSON")
     ap.add_argument("--no-ros", action="store_true", help="skip the ROS graph part")
+    ap.add_argument("--layouts", help=f"comma-separated process layouts to measure (default: all of "
+                                      f"{','.join(RING_LAYOUTS)}; --quick: the bringup default)")
     args = ap.parse_args(argv)
     q = args.quick
+    from .bringup import DEFAULT_LAYOUT
+
+    layouts = args.layouts.split(",") if args.layouts else [DEFAULT_LAYOUT] if q else list(RING_LAYOUTS)
+    unknown = [x for x in layouts if x not in RING_LAYOUTS]
+    if unknown:
+        ap.error(f"unknown layout(s) {unknown}; choose from {list(RING_LAYOUTS)}")
     t0 = time.perf_counter()
     res = {"machine": machine(), "quick": q, "tick": tick_times(300 if q else 5000)}
     res["batch"] = batch(0.3 if q else None)
     if not args.no_ros:
         res["ros"] = ros_graph(lockstep_s=0.3 if q else 5.0, realtime_s=0.5 if q else 5.0, ring_s=0.5 if q else 5.0,
-                               repeats=1 if q else 3)
+                               repeats=1 if q else 3, layouts=layouts)
     res["bench_wall_s"] = time.perf_counter() - t0
     print(_table(res))
     if args.out:

@@ -1,10 +1,11 @@
-"""Bare rclpy baseline for the benchmark: a ring of N processes passing a 3-joint JointState.
+"""Bare rclpy baseline for the benchmark: a ring of N nodes passing a 3-joint JointState.
 
-Process 0 publishes at 1 kHz from a wall timer and measures the time until the message has gone
+Node 0 publishes at 1 kHz from a wall timer and measures the time until the message has gone
 round the ring (N hops); the others forward what they receive. Same QoS, executor and message
 type as the hydroexo graph, and no control code: the hydroexo graph's latency divided by this one
-is its overhead. ``python -m hydroexo_control.bench_ring ROLE N SECONDS`` prints one JSON line
-(ROLE 0 only).
+is its overhead. ``python -m hydroexo_control.bench_ring ROLES N SECONDS`` hosts the nodes ROLES
+(comma-separated, e.g. ``1,2``) in this process on one executor, so the ring can be laid out in
+processes exactly like the graph it is compared with; the process with node 0 prints one JSON line.
 """
 from __future__ import annotations
 
@@ -22,26 +23,31 @@ from .ros.topics import QOS
 
 
 def main(argv=None) -> int:
-    role, n, seconds = (int(a) if i < 2 else float(a) for i, a in enumerate((argv or sys.argv[1:])[:3]))
+    args = argv or sys.argv[1:]
+    roles, n, seconds = [int(r) for r in args[0].split(",")], int(args[1]), float(args[2])
     rclpy.init()
-    node = rclpy.create_node(f"bench_ring_{role}")
-    pub = node.create_publisher(JointState, f"/bench_ring/hop{(role + 1) % n}", QOS)
     sent: dict[int, float] = {}
     lat: list[float] = []
     state = {"k": 0, "t_first": None, "t_last": None, "done": False}
-
-    def on_msg(msg):
-        if role != 0:
-            pub.publish(msg)
-            return
-        t = sent.pop(msg.header.stamp.nanosec, None)
-        if t is not None:
-            lat.append(time.perf_counter() - t)
-
-    node.create_subscription(JointState, f"/bench_ring/hop{role}", on_msg, QOS)
     ex = EventsExecutor()
-    ex.add_node(node)
-    if role == 0:
+    nodes, pubs = [], {}
+    for role in roles:
+        node = rclpy.create_node(f"bench_ring_{role}")
+        pubs[role] = pub = node.create_publisher(JointState, f"/bench_ring/hop{(role + 1) % n}", QOS)
+
+        def on_msg(msg, role=role, pub=pub):
+            if role != 0:
+                pub.publish(msg)
+                return
+            t = sent.pop(msg.header.stamp.nanosec, None)
+            if t is not None:
+                lat.append(time.perf_counter() - t)
+
+        node.create_subscription(JointState, f"/bench_ring/hop{role}", on_msg, QOS)
+        ex.add_node(node)
+        nodes.append(node)
+    if 0 in roles:
+        node, pub = nodes[roles.index(0)], pubs[0]
         t0 = time.monotonic()
         while pub.get_subscription_count() < 1 or node.count_publishers("/bench_ring/hop0") < 1:
             ex.spin_once(timeout_sec=0.05)
@@ -85,7 +91,8 @@ def main(argv=None) -> int:
         except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
             pass
     ex.shutdown()
-    node.destroy_node()
+    for node in nodes:
+        node.destroy_node()
     rclpy.try_shutdown()
     return 0
 

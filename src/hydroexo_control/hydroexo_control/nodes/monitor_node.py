@@ -55,7 +55,9 @@ class MonitorNode(Node):
         self.run = resolve_run(self.p)
         self.finished, self.exit_code = False, 0
         self.samples: dict[int, dict] = {}
-        self.raw: list = []
+        # per topic, the CDR bytes in arrival order: bytes are not tracked by the garbage collector,
+        # (topic, bytes) tuples would be — 7000 more per second for every full collection to walk
+        self.raw: dict[str, list[bytes]] = {topic: [] for topic in _TYPES}
         self.truth_seen = False
         self.f_sq, self.f_n, self.last_t = np.zeros(3), 0, None
         self.last_controller_state = None
@@ -129,12 +131,12 @@ class MonitorNode(Node):
             return
         elif topic == T.CONTROLLER_STATE:
             self.last_controller_state = data
-        self.raw.append((topic, data))
+        self.raw[topic].append(data)
 
     def ingest(self):
         """Decode the buffered messages into per-stamp samples."""
-        raw, self.raw = self.raw, []
-        for topic, data in raw:
+        raw, self.raw = self.raw, {topic: [] for topic in _TYPES}
+        for topic, data in ((topic, data) for topic, items in raw.items() for data in items):
             msg = deserialize_message(data, _TYPES[topic])
             slot = self.samples.setdefault(T.stamp_ns(msg.header), {})
             if topic == T.JOINT_STATES:

@@ -8,6 +8,7 @@ handlers) end the spin; each node's ``close()`` then runs before the executor is
 """
 from __future__ import annotations
 
+import gc
 import sys
 import time
 
@@ -50,6 +51,11 @@ def run_nodes(factories, args=None) -> int:
             return 2
     from rclpy.experimental import EventsExecutor
 
+    # Everything built so far (modules, models, compiled kernels) lives as long as the process:
+    # move it out of the collector's generations, so a full collection during the run walks only
+    # what the run allocates (a pause of milliseconds otherwise, on a 1 kHz loop).
+    gc.collect()
+    gc.freeze()
     executor = EventsExecutor()
     for node in nodes:
         executor.add_node(node)
