@@ -140,3 +140,35 @@ def test_c2_is_c3_with_adaptation_off(model, gains):
         a, b = c2.update(0.0, m, ref), c3_frozen.update(0.0, m, ref)
         np.testing.assert_array_equal(a.u, b.u)
     np.testing.assert_array_equal(c2.theta, nominal_theta_q(model))
+
+
+def test_kernel_next_states_are_euler_and_projected_euler_steps(model, gains):
+    """The kernel's next-sample outputs: y + dt·ẏ, ẏ_r + dt·ÿ_r, and for θ̂_q, θ̄_q the projected step
+    of projection.py on the adapted entries (the others held), with estimates on, inside and beyond
+    their bounds and periods long enough to cross them."""
+    from hydroexo_control.controllers.projection import projected_euler_step
+
+    g = gains.arc
+    k = arc_kernel(model)
+    lo, hi = g.theta_bounds(nominal_theta_q(model))
+    rng = np.random.default_rng(36)
+    hits = 0
+    for _ in range(40):
+        m = make_measurement(model, rng)
+        q, v, xi, _, _ = random_args(model, rng)
+        beyond = 0.1 * (hi - lo)  # w: 0 inside, 1 on lo, 2 on hi, 3 below lo, 4 above hi
+        th, tho = (np.select([w == 1, w == 2, w == 3, w == 4], [lo, hi, lo - beyond, hi + beyond],
+                             rng.uniform(lo, hi)) for w in rng.integers(0, 5, (2, 17)))
+        dt = float(rng.choice([1e-3, 1e-1, 10.0]))
+        o = k.kernel.call(dict(q=m.q, qd=m.qd, y=q, v=v, p1=m.p1, p2=m.p2, f_hm=m.f_hm, xi=xi, theta=th,
+                               theta_o=tho, gains=pack_gains(g), dt=dt, theta_lo=lo, theta_hi=hi))
+        o = {name: np.asarray(val).ravel() for name, val in o.items()}
+        np.testing.assert_array_equal(o["y_next"], q + dt * o["y_rate"])
+        np.testing.assert_array_equal(o["v_next"], v + dt * o["v_rate"])
+        for now, nxt, rate, gamma in ((th, o["theta_next"], o["theta_rate"], g.gamma),
+                                      (tho, o["theta_o_next"], o["theta_o_rate"], g.gamma_o)):
+            a = gamma > 0
+            np.testing.assert_array_equal(nxt[a], projected_euler_step(now[a], rate[a], dt, lo[a], hi[a]))
+            np.testing.assert_array_equal(nxt[~a], now[~a])
+            hits += np.sum((nxt[a] == lo[a]) | (nxt[a] == hi[a]))
+    assert hits > 20  # the bounds were really exercised

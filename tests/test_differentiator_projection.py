@@ -89,3 +89,22 @@ def test_projected_step_never_leaves_the_bounds():
         np.testing.assert_allclose(new[inside], (theta + 1e-3 * rate)[inside])  # plain Euler inside
         theta = new
     assert np.isclose(np.abs(theta), 1.0).any()  # the bounds were actually reached
+
+
+def bound_hitting_cases(rng, n=17, draws=200):
+    """(θ, rate, dt, lo, hi) with θ on, inside and beyond the bounds and steps that cross them."""
+    lo, hi = -rng.uniform(0.5, 2.0, n), rng.uniform(0.5, 2.0, n)
+    for _ in range(draws):
+        theta = rng.uniform(lo, hi)
+        where = rng.integers(0, 5, n)  # 0: inside, 1: on lo, 2: on hi, 3: below lo, 4: above hi
+        theta = np.select([where == 1, where == 2, where == 3, where == 4], [lo, hi, lo - 0.1, hi + 0.1], theta)
+        rate = rng.normal(scale=1e3, size=n) * rng.integers(0, 2, n)  # some rates exactly 0
+        yield theta, rate, float(rng.choice([1e-3, 1e-2, 1.0])), lo, hi
+
+
+def test_projected_step_is_the_clipped_projection():
+    """clip(θ + dt·rate) (the computed form) is clip(θ + dt·Proj(rate)) (the definition), number for number."""
+    rng = np.random.default_rng(9)
+    for theta, rate, dt, lo, hi in bound_hitting_cases(rng):
+        expected = np.clip(theta + dt * proj(theta, rate, lo, hi), lo, hi)
+        np.testing.assert_array_equal(projected_euler_step(theta, rate, dt, lo, hi), expected)

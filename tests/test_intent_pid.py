@@ -114,3 +114,13 @@ def test_c1_saturates_and_counts(gains):
     np.testing.assert_array_equal(out.u, [-10.0, 0.0, 10.0])
     np.testing.assert_array_equal(out.saturated, [True, False, True])
     assert c1.saturation_count == 1
+
+
+def test_saturate_clips_and_zeroes_non_finite_commands():
+    from hydroexo_control.controllers.types import saturate
+
+    u_raw = np.array([12.0, -3.0, -10.0, 10.0, -np.inf, np.inf, np.nan, 10.5, -0.0])
+    u, sat = saturate(u_raw, 10.0)
+    np.testing.assert_array_equal(u, [10.0, -3.0, -10.0, 10.0, 0.0, 0.0, 0.0, 10.0, 0.0])
+    np.testing.assert_array_equal(sat, [True, False, False, False, True, True, True, True, False])
+    assert np.isnan(u_raw[6])  # the input is left alone

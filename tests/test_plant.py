@@ -119,3 +119,50 @@ def test_bad_command_is_a_fault(model):
     plant = make_plant(model)
     with pytest.raises(PlantFault, match="valve command"):
         plant.step(np.array([np.nan, 0, 0]))
+
+
+def test_human_motion_samples_are_the_model_contact_poses(model):
+    """HumanMotion.sample goes through ExoModel.contact_poses, a compiled map in fixed-size chunks:
+    the same numbers as contact_pose one posture at a time, for any count of times (a partial
+    chunk, several, exactly one)."""
+    from hydroexo_control.model.exo_model import _POSE_CHUNK
+
+    human = HumanMotion(JointSinusoid(), model)
+    for n in (1, 7, _POSE_CHUNK, 2 * _POSE_CHUNK + 5):
+        times = np.linspace(0.0, 3.0, n)
+        expected = np.column_stack([model.contact_pose(q) for q in human.trajectory.sample(times).T])
+        got = human.sample(times)
+        assert got.shape == (3, n)
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-14)  # C against the VM: equal here
+
+
+def test_the_steps_compiled_state_test_accepts_exactly_what_check_accepts(model):
+    """After a step, _check runs only if the compiled test (_physical) fails: both must agree,
+    on the bounds (P = 0, P = P_s allowed) and off them, for V2 ≤ 0 too."""
+    import casadi as ca
+
+    from hydroexo_control.model import equations as eq
+    from hydroexo_sim import plant as plant_module
+
+    tiny = ExoModel(dataclasses.replace(model.params, Vh2=np.array([2.0e-5, 2.0e-6, 8.4e-5])))
+    for m in (model, tiny):
+        p = m.params
+        x = ca.SX.sym("x", 12)
+        V1, V2 = eq.chamber_volumes(p, x[0:3])
+        physical = ca.Function("physical", [x], [plant_module._physical(p, x, V1, V2, eq.moment_arm(p, x[0:3]))])
+        plant = HydraulicExoPlant(m, HumanMotion(JointSinusoid(), m))
+        q0 = JointSinusoid()(0.0)
+        base = np.concatenate([q0, np.zeros(3), m.static_chamber1_pressure(q0, np.full(3, 0.4 * p.Ps)),
+                               np.full(3, 0.4 * p.Ps)])
+        edits = [(None, None), (6, p.Ps), (11, 0.0), (6, np.nextafter(p.Ps, np.inf)), (11, -1e-300), (1, 0.0),
+                 (1, math.pi), (1, 3.1), (3, math.nan), (4, math.inf), (0, -math.inf)]
+        for i, value in edits:
+            xs = base.copy()
+            if i is not None:
+                xs[i] = value
+            try:
+                plant.set_state(0.0, xs[0:3], xs[3:6], xs[6:9], xs[9:12])
+                accepted = True
+            except PlantFault:
+                accepted = False
+            assert float(physical(xs)) == float(accepted), (m, i, value)

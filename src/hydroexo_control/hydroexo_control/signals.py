@@ -74,7 +74,7 @@ class HumanMotion:
         return self.model.contact_pose(self.trajectory(t))
 
     def sample(self, times) -> np.ndarray:
-        """x_h at many times: (n,) -> (3, n), one compiled call."""
+        """x_h at many times: (n,) -> (3, n) (compiled, see ExoModel.contact_poses)."""
         return self.model.contact_poses(self.trajectory.sample(times))
 
 

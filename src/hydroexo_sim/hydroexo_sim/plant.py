@@ -77,10 +77,19 @@ class PlantTruth:
     x_e: np.ndarray
 
 
+def _physical(p, x, V1, V2, arm):
+    """1 if the state x (12) passes every test of :meth:`HydraulicExoPlant._check` (V1, V2 and the
+    moment arms at x given), else 0: finite, 0 ≤ P ≤ P_s, V1, V2, h > 0, 0 < q2 < π. NaN fails."""
+    pr, q2 = x[6:12], x[1]
+    tests = ca.vertcat(ca.fabs(x) < ca.inf, pr >= 0, pr <= p.Ps, V1 > 0, V2 > 0, arm > 0, q2 > 0, q2 < math.pi)
+    return ca.mmin(tests)
+
+
 def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function:
-    """[x_next (12), V1, V2, h, x_e at x_next (12)] = step([x (12), u (3), vec(W)]): ``substeps`` RK4 steps
-    of length dt/substeps. W (15 × (2·substeps + 1)) holds [x_h (3); D̃ (12)] sampled at t, t + h/2,
-    t + h, ... (column-major). Inputs and outputs are packed: one conversion each per call.
+    """[x_next (12), V1, V2, h, x_e at x_next (12), physical] = step([x (12), u (3), vec(W)]):
+    ``substeps`` RK4 steps of length dt/substeps; ``physical`` is :func:`_physical` of x_next.
+    W (15 × (2·substeps + 1)) holds [x_h (3); D̃ (12)] sampled at t, t + h/2, t + h, ...
+    (column-major). Inputs and outputs are packed: one conversion each per call.
     """
     p, beta = model.params, ca.DM(model.beta)
     x, u, w = ca.SX.sym("x", 12), ca.SX.sym("u", 3), ca.SX.sym("w", 15)
@@ -105,7 +114,8 @@ def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function
         k4 = rhs(xk + h * k3, U, w1)
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     V1, V2 = eq.chamber_volumes(p, xk[0:3])
-    out = ca.vertcat(xk, V1, V2, eq.moment_arm(p, xk[0:3]), eq.contact_pose(p, xk[0:3]))
+    arm = eq.moment_arm(p, xk[0:3])
+    out = ca.vertcat(xk, V1, V2, arm, eq.contact_pose(p, xk[0:3]), _physical(p, xk, V1, V2, arm))
     return ca.Function("plant_step", [packed], [out])
 
 
@@ -141,6 +151,10 @@ class HydraulicExoPlant:
         self._block, self._block_index = None, None  # precomputed human samples, _HUMAN_BLOCK steps each
         self._x_e = None
         self._offsets = np.arange(2 * self.substeps + 1) * (self.dt / (2 * self.substeps))
+        # the step's packed input [x (12), u (3), vec(W)], reused every step; _W views vec(W) as Wᵀ
+        # (column-major), so one row per stage time. Without disturbances its D̃ columns stay zero.
+        self._inputs = np.zeros(self._step.x.size)
+        self._W = self._inputs[15:].reshape(self._offsets.size, 15)
         self._rng = np.random.default_rng(noise.seed)
         self._x = np.full(12, np.nan)
         self._k = 0
@@ -158,8 +172,8 @@ class HydraulicExoPlant:
 
     @property
     def state(self) -> dict:
-        x = self._x
-        return {"q": x[0:3].copy(), "qd": x[3:6].copy(), "p1": x[6:9].copy(), "p2": x[9:12].copy()}
+        x = self._x.copy()  # one copy, four views of it
+        return {"q": x[0:3], "qd": x[3:6], "p1": x[6:9], "p2": x[9:12]}
 
     @property
     def last_command(self) -> np.ndarray:
@@ -195,37 +209,38 @@ class HydraulicExoPlant:
         if self.fault is not None:
             raise self.fault
         u = np.asarray(u, dtype=float)
-        if u.shape != (3,) or not np.all(np.isfinite(u)):
+        if u.shape != (3,) or not np.isfinite(u).all():
             self._raise(f"valve command must be 3 finite numbers, got {u!r}")
         lim = self.model.params.u_max
-        self._u = np.clip(u, -lim, lim)
-        t = self.t
-        times = t + self._offsets
-        W = np.zeros((15, times.size))
+        self._u = np.minimum(np.maximum(u, -lim), lim)  # np.clip (u is finite), at a third of its cost
+        inputs, W = self._inputs, self._W
+        inputs[0:12] = self._x
+        inputs[12:15] = self._u
         if hasattr(self.human, "sample"):
-            W[0:3] = self._human_samples(self._k)
+            W[:, 0:3] = self._human_samples(self._k).T
         else:
-            W[0:3] = np.stack([np.asarray(self.human(s)) for s in times], axis=1)
+            W[:, 0:3] = np.stack([np.asarray(self.human(s)) for s in self.t + self._offsets])
         if not self._quiet:
-            for j, s in enumerate(times):
-                W[3:15, j] = self.disturbances.sample(s)
-        out = self._step(np.concatenate([self._x, self._u, W.ravel(order="F")]))
+            for j, s in enumerate(self.t + self._offsets):
+                W[j, 3:15] = self.disturbances.sample(s)
+        out = self._step(inputs)
         self._x = out[0:12]
         self._x_e = out[21:24]
         self._k += 1
-        self._check(out[12:15], out[15:18], out[18:21])
+        if out[24] != 1.0:  # the step's own test of the new state failed: find out what, and fault
+            self._check(out[12:21])
 
     def _raise(self, cause: str) -> None:
         self.fault = PlantFault(cause, self.t, {k: v.tolist() for k, v in self.state.items()})
         raise self.fault
 
-    def _check(self, V1=None, V2=None, h=None) -> None:
+    def _check(self, cylinders=None) -> None:
+        """Fault on a non-physical state; ``cylinders`` = [V1, V2, h] (9,) at that state, if known.
+
+        Runs when the state is set, and after a step only if the step's compiled copy of these
+        tests (:func:`_physical`) failed.
+        """
         x, p = self._x, self.model.params
-        if V1 is not None:  # fast path, every step: one vectorized test, details only on failure
-            pr = x[6:12]
-            if (np.isfinite(x).all() and (pr >= 0.0).all() and (pr <= p.Ps).all() and (V1 > 0.0).all()
-                    and (V2 > 0.0).all() and (h > 0.0).all() and 0.0 < x[1] < math.pi):  # x[1] = q2
-                return
         if not np.all(np.isfinite(x)):
             self._raise("state is not finite (divergence)")
         q, p1, p2 = x[0:3], x[6:9], x[9:12]
@@ -234,8 +249,10 @@ class HydraulicExoPlant:
             if bad.size:
                 i = bad[0]
                 self._raise(f"{name} of joint {i} = {pr[i]:.6g} Pa is outside [0, P_s = {p.Ps:g}] Pa")
-        if V1 is None:
+        if cylinders is None:
             _, h, V1, V2 = self.model.cylinder_state(q)
+        else:
+            V1, V2, h = cylinders[0:3], cylinders[3:6], cylinders[6:9]
         for name, vol in (("V1", V1), ("V2", V2)):
             bad = np.flatnonzero(vol <= 0.0)
             if bad.size:
@@ -280,8 +297,8 @@ class HydraulicExoPlant:
 
     def measure(self) -> Measurements:
         """What the exoskeleton's sensors report now (with measurement noise if configured)."""
-        x = self._x
-        q, qd, p1, p2, f = x[0:3].copy(), x[3:6].copy(), x[6:9].copy(), x[9:12].copy(), self.interaction_wrench()
+        x = self._x.copy()  # one copy, four views of it
+        q, qd, p1, p2, f = x[0:3], x[3:6], x[6:9], x[9:12], self.interaction_wrench()
         n = self.noise
         if not n.is_zero:
             r = self._rng

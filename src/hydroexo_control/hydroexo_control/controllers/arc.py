@@ -22,7 +22,10 @@ Implementation choices where the paper is silent (all documented in the README):
   uses the columns of ∂P̂_Ld/∂θ̂_q of the adapted parameters only (the others have θ̂̇ = 0).
 * (26) is read as θ̄̇ = Proj(−Γo φ_o e_o2) (projection of the actual rate).
 * (35) divides by K_q ∝ sqrt|ΔP|: K_q is kept above a fraction of its value at |ΔP| = P_s/2.
-* Observer states and estimates are integrated with forward Euler at t_s.
+* Observer states and estimates are integrated with forward Euler at t_s. The kernel also returns
+  the next sample's states: y + t_s·ẏ, ẏ_r + t_s·ÿ_r, and θ̂_q, θ̄_q after the projected step of
+  :func:`~hydroexo_control.controllers.projection.projected_euler_step` (there defined, here
+  mirrored in CasADi; tests check both agree), adapted entries only.
 """
 from __future__ import annotations
 
@@ -36,7 +39,6 @@ from ..model.codegen import BufferedFunction, compiled
 from ..model.exo_model import _geometry_key
 from .differentiator import DesiredTrajectory
 from .gains import N_THETA_Q, ArcGains
-from .projection import projected_euler_step
 from .types import LowLevelOutput, saturate
 
 __all__ = ["ArcController", "nominal_theta_q", "ArcKernel"]
@@ -48,6 +50,8 @@ _GAIN_LAYOUT = (("k2", 3), ("k3", 3), ("k4", 3), ("ko1", 3), ("ko2", 3), ("ks3",
 _N_GAINS = sum(n for _, n in _GAIN_LAYOUT)
 _OUTPUTS = ("u", "Q_Ld", "P_Ld", "z2", "z3", "z4", "e_o2", "y_rate", "v_rate", "theta_rate", "theta_o_rate",
             "ydd_r", "K3s1", "K4s1", "Kq", "P_Ld_dot", "Q_Lda")
+# the states at the next sample (kernel outputs after _OUTPUTS; not diagnostics)
+_NEXT = ("y_next", "v_next", "theta_next", "theta_o_next")
 
 
 def nominal_theta_q(model: ExoModel) -> np.ndarray:
@@ -63,12 +67,22 @@ def pack_gains(g: ArcGains) -> np.ndarray:
     return np.concatenate([np.atleast_1d(np.asarray(values[k], dtype=float)) for k, _ in _GAIN_LAYOUT])
 
 
+def _projected_euler_step(theta, rate, dt, lo, hi, adapted):
+    """CasADi twin of :func:`.projection.projected_euler_step` (clip(θ + dt·rate, lo, hi), the form
+    with Proj folded into the clip), applied where ``adapted``; elsewhere θ stays. The clip is
+    written with if_else, not fmin/fmax, so that a NaN propagates as it does in numpy."""
+    new = theta + dt * rate
+    clipped = ca.if_else(new < lo, lo, ca.if_else(new > hi, hi, new))
+    return ca.if_else(adapted, clipped, theta)
+
+
 class ArcKernel:
     """The compiled per-tick computation of C2/C3 for one exoskeleton geometry.
 
-    ``kernel(q, qd, y, v, p1, p2, f_hm, xi (12), theta (17), theta_o (17), gains)``
-    returns the entries of ``_OUTPUTS``; ``p_ld(...)`` and ``p_ld_jacobians(...)`` expose P̂_Ld of
-    (16) and its exact partial derivatives for tests.
+    ``kernel(q, qd, y, v, p1, p2, f_hm, xi (12), theta (17), theta_o (17), gains, dt, theta_lo (17),
+    theta_hi (17))`` returns the entries of ``_OUTPUTS`` and then ``_NEXT`` (the states one period
+    dt [s] later, estimates kept in [theta_lo, theta_hi]); ``p_ld(...)`` and ``p_ld_jacobians(...)``
+    expose P̂_Ld of (16) and its exact partial derivatives for tests.
     """
 
     def __init__(self, model: ExoModel):
@@ -78,6 +92,7 @@ class ArcKernel:
         p1, p2, f = S("p1", 3), S("p2", 3), S("f_hm", 3)
         xi = S("xi", 12)
         th, tho, gp = S("theta", N_THETA_Q), S("theta_o", N_THETA_Q), S("gains", _N_GAINS)
+        dt, lo, hi = S("dt"), S("theta_lo", N_THETA_Q), S("theta_hi", N_THETA_Q)
         g, i = {}, 0
         for name, n in _GAIN_LAYOUT:
             g[name] = gp[i:i + n] if n > 1 else gp[i]
@@ -147,12 +162,20 @@ class ArcKernel:
         Kq_g = ca.fmax(Kq, g["kq_floor_fraction"] * Kq_ref)
         u = Q_Ld / Kq_g
 
-        ins = [q, qd, y, v, p1, p2, f, xi, th, tho, gp]
-        names = ["q", "qd", "y", "v", "p1", "p2", "f_hm", "xi", "theta", "theta_o", "gains"]
-        outs = dict(u=u, Q_Ld=Q_Ld, P_Ld=P_Ld, z2=z2, z3=z3, z4=z4, e_o2=e_o2, y_rate=v + g["ko1"] * e_o1,
+        # ---------------- the next sample: forward Euler; projected steps (34), (26) of the adapted entries
+        y_rate = v + g["ko1"] * e_o1
+        theta_next = _projected_euler_step(th, theta_rate, dt, lo, hi, g["gamma"] > 0)
+        theta_o_next = _projected_euler_step(tho, theta_o_rate, dt, lo, hi, g["gamma_o"] > 0)
+
+        ins = [q, qd, y, v, p1, p2, f, xi, th, tho, gp, dt, lo, hi]
+        names = ["q", "qd", "y", "v", "p1", "p2", "f_hm", "xi", "theta", "theta_o", "gains", "dt", "theta_lo",
+                 "theta_hi"]
+        outs = dict(u=u, Q_Ld=Q_Ld, P_Ld=P_Ld, z2=z2, z3=z3, z4=z4, e_o2=e_o2, y_rate=y_rate,
                     v_rate=ydd_r, theta_rate=theta_rate, theta_o_rate=theta_o_rate, ydd_r=ydd_r, K3s1=K3s1,
-                    K4s1=K4s1, Kq=Kq, P_Ld_dot=P_Ld_dot, Q_Lda=Q_lda)
-        self.kernel = ca.Function("arc_kernel", ins, [outs[k] for k in _OUTPUTS], names, list(_OUTPUTS))
+                    K4s1=K4s1, Kq=Kq, P_Ld_dot=P_Ld_dot, Q_Lda=Q_lda,
+                    y_next=y + dt * y_rate, v_next=v + dt * ydd_r, theta_next=theta_next, theta_o_next=theta_o_next)
+        self.kernel = ca.Function("arc_kernel", ins, [outs[k] for k in _OUTPUTS + _NEXT], names,
+                                  list(_OUTPUTS + _NEXT))
         # the same computation with all inputs stacked into one vector and all outputs into another:
         # a CasADi call from Python costs ~5 µs per argument, so this is what runs every tick
         X = ca.SX.sym("inputs", sum(a.numel() for a in ins))
@@ -160,14 +183,14 @@ class ArcKernel:
         for a in ins:
             parts.append(X[o:o + a.numel()])
             o += a.numel()
-        packed = ca.vertcat(*[outs[k] for k in _OUTPUTS])
+        packed = ca.vertcat(*[outs[k] for k in _OUTPUTS + _NEXT])
         self.kernel_packed_vm = ca.Function("arc_kernel_packed", [X], [ca.substitute([packed], ins, parts)[0]],
                                             ["inputs"], ["outputs"])
         self.kernel_packed = compiled(self.kernel_packed_vm)  # C when a compiler is there; same graph
         self.kernel_fast = BufferedFunction(self.kernel_packed)
-        sizes = [outs[k].numel() for k in _OUTPUTS]
+        sizes = [outs[k].numel() for k in _OUTPUTS + _NEXT]
         offsets = np.cumsum([0] + sizes)
-        self.slices = {k: slice(int(offsets[i]), int(offsets[i + 1])) for i, k in enumerate(_OUTPUTS)}
+        self.slices = {k: slice(int(offsets[i]), int(offsets[i + 1])) for i, k in enumerate(_OUTPUTS + _NEXT)}
         p_ins = [q, v, xi, th, f, gp]
         p_names = ["q", "v", "xi", "theta", "f_hm", "gains"]
         self.p_ld = ca.Function("P_Ld", p_ins, [P_Ld], p_names, ["P_Ld"])
@@ -196,12 +219,15 @@ class ArcController:
     def __init__(self, model: ExoModel, gains: ArcGains, dt: float):
         self.model, self.gains, self.dt = model, gains, float(dt)
         self._adaptive = gains.adaptive
-        self._idx, self._idx_o = np.flatnonzero(gains.gamma > 0), np.flatnonzero(gains.gamma_o > 0)
         self.name = "c3" if self._adaptive else "c2"
         self._k = arc_kernel(model)
         self._gains = pack_gains(gains)
         self.theta_nominal = nominal_theta_q(model)
         self.lo, self.hi = gains.theta_bounds(self.theta_nominal)
+        # the kernel inputs that never change: gains, dt, θ bounds
+        self._constants = np.concatenate([self._gains, [self.dt], self.lo, self.hi])
+        self._diagnostics = [(k, self._k.slices[k]) for k in _OUTPUTS]
+        self._next = [self._k.slices[k] for k in _NEXT]
         self.u_max = model.params.u_max
         self.theta = self.theta_nominal.copy()
         self.theta_o = self.theta_nominal.copy()
@@ -218,21 +244,15 @@ class ArcController:
         self.saturation_count = 0
 
     def update(self, t: float, meas: Measurements, ref: DesiredTrajectory) -> LowLevelOutput:
-        xi = np.concatenate([ref.q, ref.qd, ref.qdd, ref.qddd])
-        x = np.concatenate([meas.q, meas.qd, self.y, self.v, meas.p1, meas.p2, meas.f_hm, xi, self.theta,
-                            self.theta_o, self._gains])
+        x = np.concatenate([meas.q, meas.qd, self.y, self.v, meas.p1, meas.p2, meas.f_hm,
+                            ref.q, ref.qd, ref.qdd, ref.qddd, self.theta, self.theta_o, self._constants])
         packed = self._k.kernel_fast(x)
-        o = {k: packed[sl] for k, sl in self._k.slices.items()}
+        o = {k: packed[sl] for k, sl in self._diagnostics}
         o["observer_velocity"] = self.v
         u, sat = saturate(o["u"], self.u_max)
         self.saturation_count += int(sat.any())
-        # advance the observer and the estimates to the next sample
-        self.y = self.y + self.dt * o["y_rate"]
-        self.v = self.v + self.dt * o["v_rate"]
+        # the observer and the estimates at the next sample, from the kernel (projected steps included)
+        self.y, self.v, theta, theta_o = (packed[sl] for sl in self._next)
         if self._adaptive:  # only the adapted entries move (Γ2, Γo diagonal)
-            i, j = self._idx, self._idx_o
-            self.theta = self.theta.copy()
-            self.theta[i] = projected_euler_step(self.theta[i], o["theta_rate"][i], self.dt, self.lo[i], self.hi[i])
-            self.theta_o = self.theta_o.copy()
-            self.theta_o[j] = projected_euler_step(self.theta_o[j], o["theta_o_rate"][j], self.dt, self.lo[j], self.hi[j])
+            self.theta, self.theta_o = theta, theta_o
         return LowLevelOutput(t, u, o["u"], sat, o["z2"], o)

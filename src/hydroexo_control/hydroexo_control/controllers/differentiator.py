@@ -64,6 +64,8 @@ class OutputDifferentiator:
         E = expm(aug * self.dt)
         self.A, self.b = A, a.copy()
         self.Ad, self.B0, self.B1 = E[:4, :4], E[:4, 4], E[:4, 5] if hold == "foh" else np.zeros(4)
+        # as columns: B0_col * q_m is np.outer(B0, q_m), number for number, without its overhead
+        self._B0_col, self._B1_col = self.B0[:, None].copy(), self.B1[:, None].copy()
         self.xi = np.zeros((4, 3))
         self._q_prev = None
 
@@ -82,6 +84,6 @@ class OutputDifferentiator:
         q_m = np.asarray(q_m, dtype=float)
         out = DesiredTrajectory(self.xi[0].copy(), self.xi[1].copy(), self.xi[2].copy(), self.xi[3].copy())
         slope = np.zeros(3) if self._q_prev is None else (q_m - self._q_prev) / self.dt
-        self.xi = self.Ad @ self.xi + np.outer(self.B0, q_m) + np.outer(self.B1, slope)
+        self.xi = self.Ad @ self.xi + self._B0_col * q_m + self._B1_col * slope
         self._q_prev = q_m
         return out

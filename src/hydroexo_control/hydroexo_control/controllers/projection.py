@@ -13,11 +13,14 @@ def proj(theta: np.ndarray, rate: np.ndarray, lo: np.ndarray, hi: np.ndarray) ->
 
 
 def projected_euler_step(theta: np.ndarray, rate: np.ndarray, dt: float, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """θ(t + dt) = θ + dt · Proj(rate), then clipped to [lo, hi].
+    """θ(t + dt) = clip(θ + dt · Proj(rate), lo, hi), for a period dt > 0 [s].
 
     The clip is the sampled-data form of the projection: an Euler step may overshoot a bound
     between samples, and the estimate must stay in Ω_θ at every sample (the ARC assumption).
+
+    With the clip, Proj needs no separate test: where it zeroes a rate, θ_i is on (or beyond) a
+    bound and the rate points outwards, so θ_i + dt·rate_i is on or beyond that bound too and clips
+    onto it — where θ_i + dt·0 clips to. So the step is computed as clip(θ + dt·rate), which gives
+    the same numbers with a third of the numpy calls (tests check it against :func:`proj`).
     """
-    blocked = ((theta >= hi) & (rate > 0.0)) | ((theta <= lo) & (rate < 0.0))
-    new = theta + dt * np.where(blocked, 0.0, rate)
-    return np.minimum(np.maximum(new, lo), hi)  # (np.clip costs more on short vectors)
+    return np.minimum(np.maximum(theta + dt * rate, lo), hi)  # (np.clip costs more on short vectors)

@@ -26,6 +26,8 @@ class LowLevelOutput:
 
 def saturate(u_raw: np.ndarray, u_max: float):
     """(clip(u, ±u_max), mask of saturated joints); a non-finite command becomes 0 V (cylinders lock)."""
-    finite = np.isfinite(u_raw)
-    u = np.clip(np.where(finite, u_raw, 0.0), -u_max, u_max)
-    return u, (np.abs(u_raw) > u_max) | ~finite
+    u = np.minimum(np.maximum(u_raw, -u_max), u_max)  # np.clip, cheaper on 3 numbers; NaN stays NaN
+    saturated = u != u_raw  # clipped (|u| > u_max, ±inf included) or NaN
+    if saturated.any():  # rare: only then look for non-finite entries
+        u[~np.isfinite(u_raw)] = 0.0
+    return u, saturated

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 from functools import lru_cache
 from pathlib import Path
 
@@ -15,7 +16,8 @@ import casadi as ca
 import numpy as np
 
 from . import equations as eq
-from .codegen import NumpyFunction
+from .codegen import BufferedFunction, NumpyFunction
+from .codegen import compiled as codegen_compiled
 from .params import ExoParams
 
 __all__ = ["ExoModel", "WorkspaceError", "compiled"]
@@ -72,6 +74,11 @@ def compiled(p: ExoParams) -> _Compiled:
 
 def _m(x) -> np.ndarray:
     return np.asarray(x.full())
+
+
+_POSE_CHUNK = 1024  # postures per compiled call: one fixed size, so one compiled function per geometry
+_POSE_MAPS: dict = {}
+_POSE_LOCK = threading.Lock()  # one workspace per geometry, shared by every ExoModel of that geometry
 
 
 class _Callers:
@@ -136,11 +143,24 @@ class ExoModel:
         return self._n.pose(_vec3("q", q))[0]
 
     def contact_poses(self, Q) -> np.ndarray:
-        """x_e for many postures at once: ``Q`` (3, n) -> (3, n) (one compiled call)."""
+        """x_e for many postures at once: ``Q`` (3, n) -> (3, n), through the C-compiled map of
+        contact_pose over _POSE_CHUNK postures (the VM map costs ≈ 0.5 µs per posture, 20 times
+        this, and the plant samples the human motion 9 times per control period)."""
         Q = np.asarray(Q, dtype=float)
         if Q.ndim != 2 or Q.shape[0] != 3:
             raise ValueError(f"Q must have shape (3, n), got {Q.shape}")
-        return _m(self._f.pose_only.map(Q.shape[1])(Q))
+        out = np.empty((3, Q.shape[1]))
+        chunk = np.zeros((_POSE_CHUNK, 3))  # row-major (chunk, 3) is the column-major (3, chunk) input
+        with _POSE_LOCK:
+            key = _geometry_key(self.params)
+            if key not in _POSE_MAPS:
+                _POSE_MAPS[key] = BufferedFunction(codegen_compiled(self._f.pose_only.map(_POSE_CHUNK)))
+            f = _POSE_MAPS[key]
+            for i in range(0, Q.shape[1], _POSE_CHUNK):
+                m = min(_POSE_CHUNK, Q.shape[1] - i)
+                chunk[:m] = Q[:, i:i + m].T
+                out[:, i:i + m] = f(chunk.ravel()).reshape(_POSE_CHUNK, 3)[:m].T
+        return out
 
     def contact_jacobian(self, q) -> np.ndarray:
         """J(q) = ∂x_e/∂q (3×3)."""
