@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 import sys
 import time
 from pathlib import Path
@@ -59,7 +60,7 @@ class MonitorNode(Node):
         # (topic, bytes) tuples would be — 7000 more per second for every full collection to walk
         self.raw: dict[str, list[bytes]] = {topic: [] for topic in _TYPES}
         self.truth_seen = False
-        self.f_sq, self.f_n, self.last_t = np.zeros(3), 0, None
+        self.f_sq, self.f_n, self.last_t = [0.0, 0.0, 0.0], 0, None
         self.last_controller_state = None
         self.node_faults: dict[str, str] = {}
         self.fault = ""
@@ -97,30 +98,37 @@ class MonitorNode(Node):
             while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
                 batch.append((taken[1]["received_timestamp"], topic, taken[0]))
         batch.sort(key=lambda m: m[0])
+        last_truth = None
         for recv_ns, topic, data in batch:
             self.on_raw(topic, data, recv_ns)
-
-    def on_raw(self, topic: str, data: bytes, recv_ns: int):
-        """Record, and keep the bytes: messages are decoded in bulk at the end (a 1 kHz graph sends
-        ~7000 messages/s, and decoding them live would cost the monitor most of a core). Only the
-        wrench (running RMS), the plant truth (end of run) and diagnostics are decoded live."""
-        if self.finished:  # the summary is written and the bag closed: late messages are not part of the run
-            return
-        if self.recorder is not None:
-            self.recorder.write(topic, data, recv_ns)
-        if topic == T.WRENCH:
-            msg = deserialize_message(data, WrenchStamped)
-            f = (msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z)
-            self.f_sq += np.square(f)
-            self.f_n += 1
-            self.last_t = T.stamp_ns(msg.header) * 1e-9
-        elif topic == T.PLANT_TRUTH:
-            msg = deserialize_message(data, PlantTruth)
+            if topic == T.PLANT_TRUTH:
+                last_truth = data
+        if last_truth is not None and not self.finished:
+            # only the plant's last message of a run says finished (or fault): decode the newest one
+            msg = deserialize_message(last_truth, PlantTruth)
             self.truth_seen = True
             if msg.fault:
                 self.fault = msg.fault_reason
             if msg.finished and self.final_stamp is None:
                 self.final_stamp, self.final_seen_at = T.stamp_ns(msg.header), time.monotonic()
+
+    def on_raw(self, topic: str, data: bytes, recv_ns: int):
+        """Record, and keep the bytes: messages are decoded in bulk at the end (a 1 kHz graph sends
+        ~7000 messages/s, and decoding them live would cost the monitor most of a core). Live, only
+        the wrench's three numbers are read (running RMS) and diagnostics decoded; :meth:`drain`
+        decodes the newest plant truth."""
+        if self.finished:  # the summary is written and the bag closed: late messages are not part of the run
+            return
+        if self.recorder is not None:
+            self.recorder.write(topic, data, recv_ns)
+        if topic == T.WRENCH:
+            ns, fx, fy, tz = wrench_sample(data)
+            sq = self.f_sq
+            sq[0] += fx * fx
+            sq[1] += fy * fy
+            sq[2] += tz * tz
+            self.f_n += 1
+            self.last_t = ns * 1e-9
         elif topic == T.DIAGNOSTICS:
             msg = deserialize_message(data, DiagnosticArray)
             for st in msg.status:
@@ -186,7 +194,7 @@ class MonitorNode(Node):
         n_prev, t_prev = self._status_last
         self._status_last = (n_now, t_now)
         rate = (n_now - n_prev) / (t_now - t_prev) if t_now > t_prev else 0.0
-        f_rms = np.sqrt(self.f_sq / self.f_n)
+        f_rms = np.sqrt(np.array(self.f_sq) / self.f_n)
         err = "-"
         if self.last_controller_state is not None:
             e = deserialize_message(self.last_controller_state, ControllerState).tracking_error
@@ -239,6 +247,24 @@ class MonitorNode(Node):
         self.drain()
         self.finalize(interrupted=self.final_stamp is None)
         self.tap.destroy_node()
+
+
+_LE_STAMP, _LE_6D = struct.Struct("<iI"), struct.Struct("<6d")
+
+
+def wrench_sample(data: bytes) -> tuple[int, float, float, float]:
+    """(stamp [ns], F_x, F_y, τ_z) of a serialized geometry_msgs/WrenchStamped, read in place.
+
+    Little-endian CDR (the encapsulation's second byte is 1): the stamp follows the 4-byte
+    encapsulation header, and the wrench's six float64 end the message. 0.3 µs instead of 16 µs
+    for a full decode; any other encoding is decoded in full.
+    """
+    if len(data) >= 60 and data[1] == 1:
+        sec, nsec = _LE_STAMP.unpack_from(data, 4)
+        f = _LE_6D.unpack_from(data, len(data) - 48)
+        return sec * 1_000_000_000 + nsec, f[0], f[1], f[5]
+    msg = deserialize_message(data, WrenchStamped)
+    return T.stamp_ns(msg.header), msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z
 
 
 def _num(v: str):
