@@ -69,6 +69,22 @@ def test_a_node_that_fails_to_start_is_named(tmp_path, layout, process):
     assert all(not alive(p["pid"]) for p in summary["processes"].values())
 
 
+def test_a_run_without_plant_truth_ends_by_itself(tmp_path):
+    """A driver publishes no ground truth: the monitor takes the plant's final diagnostics as the
+    end of the run and writes the summary from the measured topics."""
+    base = yaml.safe_load((ROOT / "config/ros/hydroexo.yaml").read_text())
+    base["hydroexo_plant"]["ros__parameters"]["publish_truth"] = False
+    params = tmp_path / "no_truth.yaml"
+    params.write_text(yaml.safe_dump(base))
+    r, out = bringup(tmp_path, "--params", str(params), "--scenario", "set3", "--high-level", "farc",
+                     "--low-level", "c2", "--duration", "0.3", timeout=90)
+    assert r.returncode == 0, r.stdout + r.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is False and summary["samples"] == 301
+    assert summary["runs"][0]["stable"] is True
+    assert "/hydroexo/plant_truth" not in summary["bag"]["counts"] or summary["bag"]["counts"]["/hydroexo/plant_truth"] == 0
+
+
 def test_bad_common_parameter_is_rejected_before_anything_starts(tmp_path):
     r, out = bringup(tmp_path, "--scenario", "set1", "--high-level", "farc", "--duration", "0.2", timeout=60)
     assert r.returncode == 2

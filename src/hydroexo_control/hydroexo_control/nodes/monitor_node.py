@@ -106,7 +106,7 @@ class MonitorNode(Node):
         if last_truth is not None and not self.finished:
             # only the plant's last message of a run says finished (or fault): decode the newest one
             msg = deserialize_message(last_truth, PlantTruth)
-            self.truth_seen = True
+            self.truth_seen = self.truth_seen or not msg.fault  # a fault report carries no pose
             if msg.fault:
                 self.fault = msg.fault_reason
             if msg.finished and self.final_stamp is None:
@@ -134,6 +134,13 @@ class MonitorNode(Node):
             for st in msg.status:
                 if st.name == "hydroexo_plant":
                     self.plant_timing = {kv.key: _num(kv.value) for kv in st.values}
+                    if self.plant_timing.get("final") is True and self.final_stamp is None:
+                        # the run's end when no plant truth is published (publish_truth false, or a
+                        # driver that reports its end this way): after the last wrench seen
+                        if st.level == b"\x02" and not self.fault:
+                            self.fault = st.message
+                        self.final_stamp = int(round((self.last_t or 0.0) * 1e9))
+                        self.final_seen_at = time.monotonic()
                 elif st.level == b"\x02" and self.final_stamp is None:  # a controller node's ERROR during the run
                     self.node_faults.setdefault(st.name, st.message)
             return
