@@ -72,6 +72,7 @@ class PlantNode(Node):
         self.u_at = None
         self.stale, self.stale_ticks = False, 0
         self.published = 0
+        self._msgs = self._truth_msg = None  # reused every sample (rclpy serializes on publish)
         self.waiting_since = None
         self.pending_ns = None
         # realtime bookkeeping: stamp -> wall time of publication; latencies of answered commands
@@ -124,7 +125,7 @@ class PlantNode(Node):
         m = self.plant.model
         torque = m.actuator_torque(meas.q, meas.p1, meas.p2)
         xL, _, _, _ = m.cylinder_state(meas.q)
-        js, act, wr = measurement_msgs(ns, meas, torque, m.load_force(meas.p1, meas.p2), xL)
+        self._msgs = js, act, wr = measurement_msgs(ns, meas, torque, m.load_force(meas.p1, meas.p2), xL, self._msgs)
         last = finished or self.k >= self.n_steps
         self.pending_ns = ns
         self.waiting_since = time.monotonic()
@@ -138,7 +139,8 @@ class PlantNode(Node):
         self.pub_act.publish(act)
         if self.p["publish_truth"]:
             truth = self.plant.truth()
-            self.pub_truth.publish(plant_truth_msg(ns, truth.x_h, truth.x_e, finished=last))
+            self._truth_msg = plant_truth_msg(ns, truth.x_h, truth.x_e, finished=last, msg=self._truth_msg)
+            self.pub_truth.publish(self._truth_msg)
         if self.pub_clock is not None:
             c = ClockMsg()
             c.clock = T.to_stamp(ns)

@@ -49,6 +49,7 @@ class IntentNode(Node):
         self.last_out = None
         self.last_ns = None
         self.published = 0
+        self._msg = None  # reused every sample (rclpy serializes on publish)
         self.create_service(Trigger, "~/clear_fault", self.on_clear)
         self.create_timer(0.5, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         for typ, topic in ((JointState, T.JOINT_STATES), (WrenchStamped, T.WRENCH)):
@@ -84,13 +85,15 @@ class IntentNode(Node):
                 self.hold(ns)
                 return
         self.last_out = out
-        self.pub.publish(intent_msg(ns, out))
+        self._msg = intent_msg(ns, out, self._msg)
+        self.pub.publish(self._msg)
         self.published += 1
 
     def hold(self, ns: int):
         """Re-publish the last good intent under stamp ``ns`` (nothing before the first good one)."""
         if self.last_out is not None:
-            self.pub.publish(intent_msg(ns, self.last_out))
+            self._msg = intent_msg(ns, self.last_out, self._msg)
+            self.pub.publish(self._msg)
             self.published += 1
 
     def on_clear(self, _request, response):

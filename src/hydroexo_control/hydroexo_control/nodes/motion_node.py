@@ -57,6 +57,7 @@ class MotionNode(Node):
         self.safe_commands = 0
         self.stale_recoveries = 0
         self.published = 0
+        self._cmd_msg = self._state_msg = None  # reused every sample (rclpy serializes on publish)
         self.last_ns = None
         self.last_safe_ns = None
         self.last_js_at = None
@@ -115,11 +116,13 @@ class MotionNode(Node):
         cmd = self.motion.update(meas.t, meas, q_m)
         low = self.motion.low_level
         self.sequence += 1
-        self.pub_cmd.publish(valve_command_msg(ns, cmd.u, cmd.low_level.saturated, self.sequence))
+        self._cmd_msg = valve_command_msg(ns, cmd.u, cmd.low_level.saturated, self.sequence, msg=self._cmd_msg)
+        self.pub_cmd.publish(self._cmd_msg)
         self.published += 1
         arc = isinstance(low, ArcController)
-        self.pub_state.publish(controller_state_msg(ns, self.motion.kind, cmd, low.theta if arc else None,
-                                                    low.theta_o if arc else None, low.saturation_count))
+        self._state_msg = controller_state_msg(ns, self.motion.kind, cmd, low.theta if arc else None,
+                                               low.theta_o if arc else None, low.saturation_count, msg=self._state_msg)
+        self.pub_state.publish(self._state_msg)
 
     def safe(self, ns: int):
         """Answer sample ``ns`` with zero valve flow, flagged safe_state."""

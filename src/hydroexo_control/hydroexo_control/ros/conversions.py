@@ -7,7 +7,7 @@ from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, Plan
 from sensor_msgs.msg import JointState
 
 from ..interfaces import JOINT_NAMES, MeasurementError, Measurements
-from .topics import WRENCH_FRAME, stamp_ns, to_stamp
+from .topics import WRENCH_FRAME, stamp_ns
 
 __all__ = ["measurement_msgs", "measurements_from_msgs", "intent_msg", "q_m_from_intent", "valve_command_msg",
            "u_from_valve_command", "controller_state_msg", "plant_truth_msg"]
@@ -20,22 +20,30 @@ def _arr(values, name: str, n: int = 3) -> np.ndarray:
     return a
 
 
-def measurement_msgs(ns: int, meas: Measurements, torque, load_force, displacement):
-    """(JointState, ActuatorState, WrenchStamped) of one sample, all stamped ``ns``."""
-    stamp = to_stamp(ns)
-    js = JointState()
-    js.header.stamp = stamp
-    js.name = list(JOINT_NAMES)
+def _stamp(msg, ns: int):
+    """Set ``msg.header.stamp`` to ``ns`` in place (no Time object per message)."""
+    st = msg.header.stamp
+    st.sec, st.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+    return msg
+
+
+def measurement_msgs(ns: int, meas: Measurements, torque, load_force, displacement, out=None):
+    """(JointState, ActuatorState, WrenchStamped) of one sample, all stamped ``ns``.
+
+    ``out``: a tuple returned by an earlier call, filled in place and returned (a publisher that
+    sends one sample at a time may reuse its messages: rclpy serializes on publish).
+    """
+    if out is None:
+        js, act, wr = JointState(), ActuatorState(), WrenchStamped()
+        js.name, act.name, wr.header.frame_id = list(JOINT_NAMES), list(JOINT_NAMES), WRENCH_FRAME
+    else:
+        js, act, wr = out
+    _stamp(js, ns), _stamp(act, ns), _stamp(wr, ns)
     js.position, js.velocity, js.effort = (np.asarray(v, float).tolist() for v in (meas.q, meas.qd, torque))
-    act = ActuatorState()
-    act.header.stamp = stamp
-    act.name = list(JOINT_NAMES)
     act.p1, act.p2 = meas.p1.tolist(), meas.p2.tolist()
     act.load_force, act.cylinder_displacement = np.asarray(load_force, float).tolist(), np.asarray(displacement, float).tolist()
-    wr = WrenchStamped()
-    wr.header.stamp = stamp
-    wr.header.frame_id = WRENCH_FRAME
-    wr.wrench.force.x, wr.wrench.force.y, wr.wrench.torque.z = (float(v) for v in meas.f_hm)
+    f = wr.wrench
+    f.force.x, f.force.y, f.torque.z = (float(v) for v in meas.f_hm)
     return js, act, wr
 
 
@@ -66,11 +74,15 @@ def measurements_from_msgs(js: JointState, act: ActuatorState | None, wr: Wrench
     return Measurements(stamp_ns(js.header) * 1e-9, q, qd, p1, p2, f)
 
 
-def intent_msg(ns: int, out) -> MotionIntent:
-    m = MotionIntent()
-    m.header.stamp = to_stamp(ns)
-    m.x_m, m.q_m, m.force_integral = out.x_m.tolist(), out.q_m.tolist(), out.x1.tolist()
-    m.theta_f, m.z1 = out.theta_f.tolist(), out.z1.tolist()
+def _f64(x) -> np.ndarray:
+    return np.asarray(x, dtype=np.float64)
+
+
+def intent_msg(ns: int, out, msg: MotionIntent | None = None) -> MotionIntent:
+    """MotionIntent of one intent output (``msg``: filled in place when given)."""
+    m = _stamp(msg if msg is not None else MotionIntent(), ns)
+    m.x_m, m.q_m, m.force_integral = _f64(out.x_m), _f64(out.q_m), _f64(out.x1)
+    m.theta_f, m.z1 = _f64(out.theta_f), _f64(out.z1)
     return m
 
 
@@ -78,10 +90,12 @@ def q_m_from_intent(msg: MotionIntent) -> np.ndarray:
     return _arr(msg.q_m, "motion_intent.q_m")
 
 
-def valve_command_msg(ns: int, u, saturated, sequence: int, safe_state: bool = False) -> ValveCommand:
-    m = ValveCommand()
-    m.header.stamp = to_stamp(ns)
-    m.name = list(JOINT_NAMES)
+def valve_command_msg(ns: int, u, saturated, sequence: int, safe_state: bool = False,
+                      msg: ValveCommand | None = None) -> ValveCommand:
+    """ValveCommand answering sample ``ns`` (``msg``: filled in place when given)."""
+    m = _stamp(msg if msg is not None else ValveCommand(), ns)
+    if not m.name:
+        m.name = list(JOINT_NAMES)
     m.u = np.asarray(u, float).tolist()
     m.saturated = [bool(s) for s in saturated]
     m.sequence = int(sequence) & 0xFFFFFFFF
@@ -93,33 +107,35 @@ def u_from_valve_command(msg: ValveCommand) -> np.ndarray:
     return _arr(msg.u, "valve_command.u")
 
 
+_NAN3, _NAN17 = np.full(3, np.nan), np.full(17, np.nan)
+
+
 def controller_state_msg(ns: int, kind: str, cmd, theta_q=None, theta_o=None, saturation_count: int = 0,
-                         fault: str = "") -> ControllerState:
-    """ControllerState of one motion-stage sample (ARC internals where the law has them)."""
-    m = ControllerState()
-    m.header.stamp = to_stamp(ns)
+                         fault: str = "", msg: ControllerState | None = None) -> ControllerState:
+    """ControllerState of one motion-stage sample (ARC internals where the law has them; NaN where
+    not). ``msg``: filled in place when given."""
+    m = _stamp(msg if msg is not None else ControllerState(), ns)
     m.low_level = kind
     ref, out = cmd.reference, cmd.low_level
-    m.q_m_hat, m.qd_m_hat = ref.q.tolist(), ref.qd.tolist()
-    m.tracking_error = np.asarray(out.tracking_error, float).tolist()
+    m.q_m_hat, m.qd_m_hat = _f64(ref.q), _f64(ref.qd)
+    m.tracking_error = _f64(out.tracking_error)
     d = out.diagnostics
-    nan3 = [float("nan")] * 3
-    m.observer_velocity = d["observer_velocity"].tolist() if "observer_velocity" in d else nan3
+    m.observer_velocity = _f64(d["observer_velocity"]) if "observer_velocity" in d else _NAN3
     if "z3" in d:
-        m.z3, m.z4, m.load_force_desired = d["z3"].tolist(), d["z4"].tolist(), d["P_Ld"].tolist()
+        m.z3, m.z4, m.load_force_desired = _f64(d["z3"]), _f64(d["z4"]), _f64(d["P_Ld"])
     else:
-        m.z3 = m.z4 = m.load_force_desired = nan3
-    nan17 = [float("nan")] * 17
-    m.theta_q = np.asarray(theta_q, float).tolist() if theta_q is not None else nan17
-    m.theta_q_observer = np.asarray(theta_o, float).tolist() if theta_o is not None else nan17
+        m.z3 = m.z4 = m.load_force_desired = _NAN3
+    m.theta_q = _f64(theta_q) if theta_q is not None else _NAN17
+    m.theta_q_observer = _f64(theta_o) if theta_o is not None else _NAN17
     m.saturation_count = int(saturation_count) & 0xFFFFFFFF
     m.fault, m.fault_reason = bool(fault), fault
     return m
 
 
-def plant_truth_msg(ns: int, x_h, x_e, fault: str = "", finished: bool = False) -> PlantTruth:
-    m = PlantTruth()
-    m.header.stamp = to_stamp(ns)
-    m.x_h, m.x_e = np.asarray(x_h, float).tolist(), np.asarray(x_e, float).tolist()
+def plant_truth_msg(ns: int, x_h, x_e, fault: str = "", finished: bool = False,
+                    msg: PlantTruth | None = None) -> PlantTruth:
+    """PlantTruth of sample ``ns`` (``msg``: filled in place when given)."""
+    m = _stamp(msg if msg is not None else PlantTruth(), ns)
+    m.x_h, m.x_e = _f64(x_h), _f64(x_e)
     m.fault, m.fault_reason, m.finished = bool(fault), fault, bool(finished)
     return m
