@@ -164,7 +164,10 @@ def test_realtime_plant_closes_the_valves_when_commands_stop(tmp_path):
     params = tmp_path / "p.yaml"
     params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario": "set3", "duration_s": 1.0,
                                                                    "mode": "realtime"}},
-                                      "hydroexo_plant": {"ros__parameters": {"min_subscribers": 2}}}))
+                                      # 50 ms: a late answer of this Python test harness in the first
+                                      # 0.3 s must not count; the stop at 0.3 s must
+                                      "hydroexo_plant": {"ros__parameters": {"min_subscribers": 2,
+                                                                             "stale_command_s": 0.05}}}))
     with Procs() as procs:
         h = Harness(env)
         pub = h.node.create_publisher(ValveCommand, T.VALVE_COMMAND, T.QOS)
@@ -187,7 +190,8 @@ def test_realtime_plant_closes_the_valves_when_commands_stop(tmp_path):
             h.close()
         out, _ = plant.communicate(timeout=20)
     assert plant.returncode in (0, 4), out
-    assert "valve command stale" in out and out.count("valve command stale") == 1
+    assert "valve command stale" in out
+    assert out.rfind("valve command stale") > out.rfind("valve commands resumed")  # stale to the end
     final = [s for s in h.diag if s.name == "hydroexo_plant" and any(kv.key == "final" and kv.value == "True"
                                                                      for kv in s.values)]
     stale = {kv.key: kv.value for kv in final[-1].values}["stale_ticks"]
