@@ -61,8 +61,16 @@ def run_nodes(factories, args=None) -> int:
         executor.add_node(node)
     ending = [node for node in nodes if getattr(node, "ends_run", False)] or nodes
     try:
-        while rclpy.ok() and not all(node.finished for node in ending):
-            executor.spin_once(timeout_sec=0.1)
+        # rclpy.ok() and the finished test cost more than a 1 kHz graph's callbacks can spare if
+        # run after every one (≈ 8 % of the time in one process): check them every 20 ms instead
+        next_check = 0.0
+        while True:
+            executor.spin_once(timeout_sec=0.05)
+            now = time.monotonic()
+            if now >= next_check:
+                if not rclpy.ok() or all(node.finished for node in ending):
+                    break
+                next_check = now + 0.02
         t_end = time.monotonic() + max(getattr(node, "linger_s", 0.3) for node in nodes)
         while rclpy.ok() and time.monotonic() < t_end:  # let the last messages leave
             executor.spin_once(timeout_sec=0.05)
