@@ -103,9 +103,17 @@ def _env(tmp: Path) -> dict:
     return env
 
 
-#: the bare ring laid out like each bringup layout: the plant's, intent's and motion's hops
-#: (plant -> intent -> motion -> plant) in the processes that host those nodes
-RING_LAYOUTS = {"single": ["0,1,2"], "composed": ["0", "1,2"], "separate": ["0", "1", "2"]}
+#: the bare ring's nodes stand for the critical path plant -> intent -> motion -> plant
+_RING_ROLE = {"hydroexo_plant": 0, "hydroexo_intent": 1, "hydroexo_motion": 2}
+
+
+def ring_layout(layout: str) -> list[str]:
+    """The bare ring laid out like bringup's ``layout``: per process hosting any of the plant,
+    intent and motion nodes, the ring roles standing in for them (``bench_ring``'s ROLES)."""
+    from .bringup import LAYOUTS
+
+    groups = [sorted(_RING_ROLE[n] for n in nodes if n in _RING_ROLE) for _, nodes in LAYOUTS[layout].values()]
+    return sorted(",".join(map(str, g)) for g in groups if g)
 
 
 def _bringup(tmp: Path, name: str, args, env) -> dict:
@@ -118,7 +126,7 @@ def _bringup(tmp: Path, name: str, args, env) -> dict:
 
 
 def _ring(tmp: Path, layout: str, seconds: float, env) -> dict:
-    groups = RING_LAYOUTS[layout]
+    groups = ring_layout(layout)
     hops = sum(len(g.split(",")) for g in groups)
     procs = [subprocess.Popen([sys.executable, "-m", "hydroexo_control.bench_ring", g, str(hops), str(seconds)],
                               env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -194,7 +202,7 @@ def _table(res: dict) -> str:
     nan = float("nan")
     for layout, g in (res.get("ros") or {}).items():
         rt, ring = g["realtime"], g["bare_ring_3_hops"]
-        lines += ["", f"ROS graph, layout {layout} ({' | '.join(RING_LAYOUTS[layout])} for plant,intent,motion)",
+        lines += ["", f"ROS graph, layout {layout} ({' | '.join(ring_layout(layout))} for plant,intent,motion)",
                   f"  lockstep: {g['lockstep']['periods_per_s'] or nan:.0f} control periods/s",
                   f"  realtime: {rt['rate_hz'] or nan:.0f} Hz, sense-to-actuate p50 {rt['latency_ms_p50'] or nan:.2f} ms, "
                   f"p99 {rt['latency_ms_p99'] or nan:.2f} ms, max {rt['latency_ms_max'] or nan:.2f} ms, "
@@ -212,16 +220,16 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="a few seconds in all (CI)")
     ap.add_argument("--out", type=Path, help="write the results as JSON")
     ap.add_argument("--no-ros", action="store_true", help="skip the ROS graph part")
-    ap.add_argument("--layouts", help=f"comma-separated process layouts to measure (default: all of "
-                                      f"{','.join(RING_LAYOUTS)}; --quick: the bringup default)")
+    ap.add_argument("--layouts", help="comma-separated process layouts to measure (default: all of bringup's "
+                                      "--layout choices; --quick: the bringup default)")
     args = ap.parse_args(argv)
     q = args.quick
-    from .bringup import DEFAULT_LAYOUT
+    from .bringup import DEFAULT_LAYOUT, LAYOUTS
 
-    layouts = args.layouts.split(",") if args.layouts else [DEFAULT_LAYOUT] if q else list(RING_LAYOUTS)
-    unknown = [x for x in layouts if x not in RING_LAYOUTS]
+    layouts = args.layouts.split(",") if args.layouts else [DEFAULT_LAYOUT] if q else list(LAYOUTS)
+    unknown = [x for x in layouts if x not in LAYOUTS]
     if unknown:
-        ap.error(f"unknown layout(s) {unknown}; choose from {list(RING_LAYOUTS)}")
+        ap.error(f"unknown layout(s) {unknown}; choose from {list(LAYOUTS)}")
     t0 = time.perf_counter()
     res = {"machine": machine(), "quick": q, "tick": tick_times(300 if q else 5000)}
     res["batch"] = batch(0.3 if q else None)

@@ -24,34 +24,34 @@ from pathlib import Path
 import yaml
 
 from .config import ConfigError, config_path, load_yaml
+from .nodes.compose import COMPONENTS
 
 __all__ = ["main", "NODES", "LAYOUTS"]
 
-#: node name -> python module
-NODES = {
-    "hydroexo_monitor": "hydroexo_control.nodes.monitor_node",
-    "hydroexo_motion": "hydroexo_control.nodes.motion_node",
-    "hydroexo_intent": "hydroexo_control.nodes.intent_node",
-    "hydroexo_plant": "hydroexo_sim.plant_node",
-}
 _COMPOSE = "hydroexo_control.nodes.compose"
-#: layout -> process name -> (command after ``python -m``, the nodes it hosts); started in this
-#: order (the plant last: it waits for its subscribers). The nodes, their names, parameters and
-#: topics are the same in every layout; only the processes differ. "single" hosts all four on one
-#: executor (a component container): every message stays in the process, the only layout that
-#: keeps up with 1 kHz on a 2-core machine (README, Performance). "composed" is the deployment
-#: shape (the machine's driver, the controllers together, the monitor); "separate" isolates every
-#: node (a crash takes only its own process).
+#: node name -> python module, in start order
+NODES = {node: module for module, _, node in COMPONENTS.values()}
+
+
+def _process(*components: str) -> tuple[list, list]:
+    """(command after ``python -m``, node names) of one process hosting ``components``."""
+    nodes = [COMPONENTS[c][2] for c in components]
+    command = [COMPONENTS[components[0]][0]] if len(components) == 1 else [_COMPOSE, *components]
+    return command, nodes
+
+
+#: layout -> process name -> (command, the nodes it hosts); started in this order (the plant
+#: last). The nodes, their names, parameters and topics are the same in every layout; only the
+#: processes differ. "single" hosts all four on one executor (a component container): every
+#: message stays in the process, the only layout that keeps up with 1 kHz on a 2-core machine
+#: (README, Performance). "composed" is the deployment shape (the machine's driver, the
+#: controllers together, the monitor); "separate" isolates every node (a crash takes only its own
+#: process).
 LAYOUTS = {
-    "separate": {name: ([module], [name]) for name, module in NODES.items()},
-    "composed": {
-        "hydroexo_monitor": ([NODES["hydroexo_monitor"]], ["hydroexo_monitor"]),
-        "hydroexo_controllers": ([_COMPOSE, "intent", "motion"], ["hydroexo_intent", "hydroexo_motion"]),
-        "hydroexo_plant": ([NODES["hydroexo_plant"]], ["hydroexo_plant"]),
-    },
-    "single": {
-        "hydroexo_all": ([_COMPOSE, "monitor", "intent", "motion", "plant"], list(NODES)),
-    },
+    "separate": {COMPONENTS[c][2]: _process(c) for c in COMPONENTS},
+    "composed": {"hydroexo_monitor": _process("monitor"), "hydroexo_controllers": _process("intent", "motion"),
+                 "hydroexo_plant": _process("plant")},
+    "single": {"hydroexo_all": _process("monitor", "intent", "motion", "plant")},
 }
 DEFAULT_LAYOUT = "single"
 

@@ -50,9 +50,9 @@ def validate_measurements(m: Measurements, p_max: float, t_prev: float | None = 
     if all(a.shape == (3,) for a in arrays) and math.isfinite(m.t) and (t_prev is None or m.t >= t_prev):
         stacked = np.concatenate(arrays)
         p = stacked[6:12] if pressures else stacked[:0]
-        q1 = stacked[1]
+        knee = stacked[1]  # q2
         if (np.isfinite(stacked).all() and (p >= 0.0).all() and (p <= p_max).all()
-                and (model is None or (0.0 < q1 < math.pi and (model.moment_arm(stacked[0:3]) > 0.0).all()))):
+                and (model is None or (0.0 < knee < math.pi and (model.moment_arm(stacked[0:3]) > 0.0).all()))):
             return
     if not np.isfinite(m.t):
         raise MeasurementError(f"stamp is not finite: {m.t!r}")

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import threading
 from functools import lru_cache
 from pathlib import Path
 
@@ -72,13 +71,7 @@ def compiled(p: ExoParams) -> _Compiled:
     return _compiled_for(_geometry_key(p))
 
 
-def _m(x) -> np.ndarray:
-    return np.asarray(x.full())
-
-
 _POSE_CHUNK = 1024  # postures per compiled call: one fixed size, so one compiled function per geometry
-_POSE_MAPS: dict = {}
-_POSE_LOCK = threading.Lock()  # one workspace per geometry, shared by every ExoModel of that geometry
 
 
 class _Callers:
@@ -110,6 +103,7 @@ class ExoModel:
         self._f = compiled(params)
         # numpy-buffer callers (≈ 3 µs instead of ≈ 25 µs through DM): this instance's workspace
         self._n = _Callers(self._f)
+        self._pose_map = None  # contact_poses' compiled map, built on first use
         self._beta = params.beta
         self._beta.setflags(write=False)
 
@@ -149,17 +143,14 @@ class ExoModel:
         Q = np.asarray(Q, dtype=float)
         if Q.ndim != 2 or Q.shape[0] != 3:
             raise ValueError(f"Q must have shape (3, n), got {Q.shape}")
+        if self._pose_map is None:  # ≈ 1–3 ms once (the compiled library is cached on disk)
+            self._pose_map = BufferedFunction(codegen_compiled(self._f.pose_only.map(_POSE_CHUNK)))
         out = np.empty((3, Q.shape[1]))
         chunk = np.zeros((_POSE_CHUNK, 3))  # row-major (chunk, 3) is the column-major (3, chunk) input
-        with _POSE_LOCK:
-            key = _geometry_key(self.params)
-            if key not in _POSE_MAPS:
-                _POSE_MAPS[key] = BufferedFunction(codegen_compiled(self._f.pose_only.map(_POSE_CHUNK)))
-            f = _POSE_MAPS[key]
-            for i in range(0, Q.shape[1], _POSE_CHUNK):
-                m = min(_POSE_CHUNK, Q.shape[1] - i)
-                chunk[:m] = Q[:, i:i + m].T
-                out[:, i:i + m] = f(chunk.ravel()).reshape(_POSE_CHUNK, 3)[:m].T
+        for i in range(0, Q.shape[1], _POSE_CHUNK):
+            m = min(_POSE_CHUNK, Q.shape[1] - i)
+            chunk[:m] = Q[:, i:i + m].T
+            out[:, i:i + m] = self._pose_map(chunk.ravel()).reshape(_POSE_CHUNK, 3)[:m].T
         return out
 
     def contact_jacobian(self, q) -> np.ndarray:
@@ -227,8 +218,8 @@ class ExoModel:
 
     def chamber_volumes(self, q):
         """(V1, V2), each (3,) [m^3]."""
-        out = self._n.cyl(_vec3("q", q))
-        return out[2], out[3]
+        _, _, V1, V2 = self._n.cyl(_vec3("q", q))
+        return V1, V2
 
     def cylinder_state(self, q):
         """(x_L, h, V1, V2), each (3,), in one call (see the single-quantity methods for units)."""

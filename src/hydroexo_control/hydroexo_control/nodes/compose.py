@@ -11,13 +11,12 @@ from __future__ import annotations
 import importlib
 import sys
 
-from ..ros.runtime import run_nodes
-
-#: short name -> (module, node class, node name)
+#: short name -> (module, node class, node name); the one table of the graph's nodes (the launcher
+#: builds its process layouts from it), in start order: the plant last, it waits for its subscribers
 COMPONENTS = {
-    "intent": ("hydroexo_control.nodes.intent_node", "IntentNode", "hydroexo_intent"),
-    "motion": ("hydroexo_control.nodes.motion_node", "MotionNode", "hydroexo_motion"),
     "monitor": ("hydroexo_control.nodes.monitor_node", "MonitorNode", "hydroexo_monitor"),
+    "motion": ("hydroexo_control.nodes.motion_node", "MotionNode", "hydroexo_motion"),
+    "intent": ("hydroexo_control.nodes.intent_node", "IntentNode", "hydroexo_intent"),
     "plant": ("hydroexo_sim.plant_node", "PlantNode", "hydroexo_plant"),
 }
 
@@ -31,6 +30,8 @@ def main(argv=None) -> int:
         print(f"usage: python -m hydroexo_control.nodes.compose {{{','.join(COMPONENTS)}}}... --ros-args ...; "
               f"unknown: {unknown}", file=sys.stderr)
         return 2
+    from ..ros.runtime import run_nodes  # here: the launcher imports this table without rclpy
+
     factories = []
     for n in names:
         module, cls, node_name = COMPONENTS[n]

@@ -60,7 +60,7 @@ class MonitorNode(Node):
         # (topic, bytes) tuples would be — 7000 more per second for every full collection to walk
         self.raw: dict[str, list[bytes]] = {topic: [] for topic in _TYPES}
         self.truth_seen = False
-        self.f_sq, self.f_n, self.last_t = [0.0, 0.0, 0.0], 0, None
+        self.f_sq, self.f_n, self.last_ns = [0.0, 0.0, 0.0], 0, None  # running Σ F², count, newest stamp
         self.last_controller_state = None
         self.node_faults: dict[str, str] = {}
         self.fault = ""
@@ -79,8 +79,8 @@ class MonitorNode(Node):
         if self.p["niceness"] and hosted_nodes() == ["hydroexo_monitor"]:  # never the control loop's process
             os.nice(self.p["niceness"])
         # The readers live on a tap node that no executor spins: nothing wakes this process per
-        # message (at 1 kHz that is ~7000 wake-ups/s); a timer takes whatever queued, in stamp order
-        # per topic, every drain period.
+        # message (at 1 kHz that is ~7000 wake-ups/s); a timer takes whatever queued every drain
+        # period and handles it in receive order.
         self.tap = Node("hydroexo_monitor_tap", context=self.context, start_parameter_services=False)
         self.readers = [(topic, self.tap.create_subscription(typ, topic, lambda _m: None, T.QOS_RECORD, raw=True))
                         for topic, typ in _TYPES.items()]
@@ -98,15 +98,16 @@ class MonitorNode(Node):
             while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
                 batch.append((taken[1]["received_timestamp"], topic, taken[0]))
         batch.sort(key=lambda m: m[0])
-        last_truth = None
+        truths = []
         for recv_ns, topic, data in batch:
             self.on_raw(topic, data, recv_ns)
             if topic == T.PLANT_TRUTH:
-                last_truth = data
-        if last_truth is not None and not self.finished:
+                truths.append(data)
+        if truths and not self.finished:
             # only the plant's last message of a run says finished (or fault): decode the newest one
-            msg = deserialize_message(last_truth, PlantTruth)
-            self.truth_seen = self.truth_seen or not msg.fault  # a fault report carries no pose
+            msg = deserialize_message(truths[-1], PlantTruth)
+            # a fault report carries no pose; any truth before it did
+            self.truth_seen = self.truth_seen or len(truths) > 1 or not msg.fault
             if msg.fault:
                 self.fault = msg.fault_reason
             if msg.finished and self.final_stamp is None:
@@ -122,13 +123,12 @@ class MonitorNode(Node):
         if self.recorder is not None:
             self.recorder.write(topic, data, recv_ns)
         if topic == T.WRENCH:
-            ns, fx, fy, tz = wrench_sample(data)
+            self.last_ns, fx, fy, tz = wrench_sample(data)
             sq = self.f_sq
             sq[0] += fx * fx
             sq[1] += fy * fy
             sq[2] += tz * tz
             self.f_n += 1
-            self.last_t = ns * 1e-9
         elif topic == T.DIAGNOSTICS:
             msg = deserialize_message(data, DiagnosticArray)
             for st in msg.status:
@@ -139,7 +139,7 @@ class MonitorNode(Node):
                         # driver that reports its end this way): after the last wrench seen
                         if st.level == b"\x02" and not self.fault:
                             self.fault = st.message
-                        self.final_stamp = int(round((self.last_t or 0.0) * 1e9))
+                        self.final_stamp = self.last_ns or 0
                         self.final_seen_at = time.monotonic()
                 elif st.level == b"\x02" and self.final_stamp is None:  # a controller node's ERROR during the run
                     self.node_faults.setdefault(st.name, st.message)
@@ -206,7 +206,7 @@ class MonitorNode(Node):
         if self.last_controller_state is not None:
             e = deserialize_message(self.last_controller_state, ControllerState).tracking_error
             err = "[" + ", ".join(f"{x:.2e}" for x in e) + "] rad"
-        print(f"[monitor] t = {self.last_t:7.3f} s | F_rms = [{f_rms[0]:.3g} N, {f_rms[1]:.3g} N, {f_rms[2]:.3g} N m]"
+        print(f"[monitor] t = {self.last_ns * 1e-9:7.3f} s | F_rms = [{f_rms[0]:.3g} N, {f_rms[1]:.3g} N, {f_rms[2]:.3g} N m]"
               f" | tracking error {err} | {rate:6.0f} samples/s | faults: {self._faults() or 'none'}", flush=True)
 
     def _faults(self) -> str:

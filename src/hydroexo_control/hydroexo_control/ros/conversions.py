@@ -7,7 +7,7 @@ from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, Plan
 from sensor_msgs.msg import JointState
 
 from ..interfaces import JOINT_NAMES, MeasurementError, Measurements
-from .topics import WRENCH_FRAME, stamp_ns
+from .topics import WRENCH_FRAME, set_stamp, stamp_ns
 
 __all__ = ["measurement_msgs", "measurements_from_msgs", "intent_msg", "q_m_from_intent", "valve_command_msg",
            "u_from_valve_command", "controller_state_msg", "plant_truth_msg"]
@@ -18,13 +18,6 @@ def _arr(values, name: str, n: int = 3) -> np.ndarray:
     if a.shape != (n,):
         raise MeasurementError(f"{name} must have {n} elements, got {a.size}")
     return a
-
-
-def _stamp(msg, ns: int):
-    """Set ``msg.header.stamp`` to ``ns`` in place (no Time object per message)."""
-    st = msg.header.stamp
-    st.sec, st.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
-    return msg
 
 
 def measurement_msgs(ns: int, meas: Measurements, torque, load_force, displacement, out=None):
@@ -38,7 +31,8 @@ def measurement_msgs(ns: int, meas: Measurements, torque, load_force, displaceme
         js.name, act.name, wr.header.frame_id = list(JOINT_NAMES), list(JOINT_NAMES), WRENCH_FRAME
     else:
         js, act, wr = out
-    _stamp(js, ns), _stamp(act, ns), _stamp(wr, ns)
+    for m in (js, act, wr):
+        set_stamp(m, ns)
     js.position, js.velocity, js.effort = (np.asarray(v, float).tolist() for v in (meas.q, meas.qd, torque))
     act.p1, act.p2 = meas.p1.tolist(), meas.p2.tolist()
     act.load_force, act.cylinder_displacement = np.asarray(load_force, float).tolist(), np.asarray(displacement, float).tolist()
@@ -80,7 +74,7 @@ def _f64(x) -> np.ndarray:
 
 def intent_msg(ns: int, out, msg: MotionIntent | None = None) -> MotionIntent:
     """MotionIntent of one intent output (``msg``: filled in place when given)."""
-    m = _stamp(msg if msg is not None else MotionIntent(), ns)
+    m = set_stamp(msg if msg is not None else MotionIntent(), ns)
     m.x_m, m.q_m, m.force_integral = _f64(out.x_m), _f64(out.q_m), _f64(out.x1)
     m.theta_f, m.z1 = _f64(out.theta_f), _f64(out.z1)
     return m
@@ -93,7 +87,7 @@ def q_m_from_intent(msg: MotionIntent) -> np.ndarray:
 def valve_command_msg(ns: int, u, saturated, sequence: int, safe_state: bool = False,
                       msg: ValveCommand | None = None) -> ValveCommand:
     """ValveCommand answering sample ``ns`` (``msg``: filled in place when given)."""
-    m = _stamp(msg if msg is not None else ValveCommand(), ns)
+    m = set_stamp(msg if msg is not None else ValveCommand(), ns)
     if not m.name:
         m.name = list(JOINT_NAMES)
     m.u = np.asarray(u, float).tolist()
@@ -114,7 +108,7 @@ def controller_state_msg(ns: int, kind: str, cmd, theta_q=None, theta_o=None, sa
                          fault: str = "", msg: ControllerState | None = None) -> ControllerState:
     """ControllerState of one motion-stage sample (ARC internals where the law has them; NaN where
     not). ``msg``: filled in place when given."""
-    m = _stamp(msg if msg is not None else ControllerState(), ns)
+    m = set_stamp(msg if msg is not None else ControllerState(), ns)
     m.low_level = kind
     ref, out = cmd.reference, cmd.low_level
     m.q_m_hat, m.qd_m_hat = _f64(ref.q), _f64(ref.qd)
@@ -135,7 +129,7 @@ def controller_state_msg(ns: int, kind: str, cmd, theta_q=None, theta_o=None, sa
 def plant_truth_msg(ns: int, x_h, x_e, fault: str = "", finished: bool = False,
                     msg: PlantTruth | None = None) -> PlantTruth:
     """PlantTruth of sample ``ns`` (``msg``: filled in place when given)."""
-    m = _stamp(msg if msg is not None else PlantTruth(), ns)
+    m = set_stamp(msg if msg is not None else PlantTruth(), ns)
     m.x_h, m.x_e = _f64(x_h), _f64(x_e)
     m.fault, m.fault_reason, m.finished = bool(fault), fault, bool(finished)
     return m

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["TOPICS", "QOS", "QOS_RECORD", "QOS_PUB", "stamp_ns", "to_stamp", "JOINT_STATES", "ACTUATOR_STATE", "WRENCH", "PLANT_TRUTH",
+__all__ = ["TOPICS", "QOS", "QOS_RECORD", "QOS_PUB", "stamp_ns", "to_stamp", "set_stamp", "JOINT_STATES", "ACTUATOR_STATE", "WRENCH", "PLANT_TRUTH",
            "MOTION_INTENT", "VALVE_COMMAND", "CONTROLLER_STATE", "DIAGNOSTICS", "CLOCK", "WRENCH_FRAME"]
 
 JOINT_STATES = "/hydroexo/joint_states"          # sensor_msgs/JointState: q [rad], q̇ [rad/s], τ_act [N m]
@@ -41,6 +41,13 @@ QOS_PUB = QOS_RECORD
 def stamp_ns(header) -> int:
     """Integer nanoseconds of a std_msgs/Header stamp (exact, used as the sample key)."""
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def set_stamp(msg, ns: int):
+    """Set ``msg.header.stamp`` to integer nanoseconds ``ns`` in place; returns ``msg``."""
+    st = msg.header.stamp
+    st.sec, st.nanosec = int(ns // 1_000_000_000), int(ns % 1_000_000_000)
+    return msg
 
 
 def to_stamp(ns: int):
