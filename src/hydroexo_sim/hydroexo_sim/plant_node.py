@@ -29,6 +29,7 @@ from hydroexo_control.ros.params import COMMON, read_node_parameters
 from hydroexo_control.ros.run_config import resolve_run
 from hydroexo_control.ros.runtime import run_node
 from hydroexo_control.ros.safety import diagnostics
+from hydroexo_control.ros.wire import Decoder, WireMessage
 
 from .plant import PlantFault
 
@@ -66,13 +67,16 @@ class PlantNode(Node):
         self.pub_truth = pub(PlantTruth, T.PLANT_TRUTH)
         self.pub_diag = pub(DiagnosticArray, T.DIAGNOSTICS)
         self.pub_clock = self.create_publisher(ClockMsg, T.CLOCK, 10) if self.run.mode == "lockstep" else None
-        self.create_subscription(ValveCommand, T.VALVE_COMMAND, self.on_command, T.QOS)
+        # the loop's messages travel as CDR bytes (ros/wire.py): no rclpy message objects per sample
+        self.create_subscription(ValveCommand, T.VALVE_COMMAND, self.on_command, T.QOS, raw=True)
+        self.decode_command = Decoder(ValveCommand)
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.u = np.zeros(3)
         self.u_at = None
         self.stale, self.stale_ticks = False, 0
         self.published = 0
-        self._msgs = self._truth_msg = None  # reused every sample (rclpy serializes on publish)
+        self._wires = self._truth_wire = None  # the sample's messages, refilled in place every sample
+        self._truth_pending = None  # (stamp, x_h, x_e, last) of the sample whose truth is not sent yet
         self.waiting_since = None
         self.pending_ns = None
         # realtime bookkeeping: stamp -> wall time of publication; latencies of answered commands
@@ -125,7 +129,10 @@ class PlantNode(Node):
         m = self.plant.model
         torque = m.actuator_torque(meas.q, meas.p1, meas.p2)
         xL, _, _, _ = m.cylinder_state(meas.q)
-        self._msgs = js, act, wr = measurement_msgs(ns, meas, torque, m.load_force(meas.p1, meas.p2), xL, self._msgs)
+        fields = (ns, meas, torque, m.load_force(meas.p1, meas.p2), xL)
+        if self._wires is None:
+            self._wires = tuple(WireMessage(msg) for msg in measurement_msgs(*fields))
+        js, act, wr = measurement_msgs(*fields, out=self._wires)
         last = finished or self.k >= self.n_steps
         self.pending_ns = ns
         self.waiting_since = time.monotonic()
@@ -134,22 +141,32 @@ class PlantNode(Node):
             if len(self.sent) > 2000:  # unanswered for two seconds: missing
                 self.sent.pop(next(iter(self.sent)))
         # the control loop's inputs first (the intent needs joint states and wrench), the rest after
-        self.pub_js.publish(js)
-        self.pub_wr.publish(wr)
-        self.pub_act.publish(act)
-        if self.p["publish_truth"]:
+        self.pub_js.publish(js.tobytes())
+        self.pub_wr.publish(wr.tobytes())
+        self.pub_act.publish(act.tobytes())
+        if self.p["publish_truth"]:  # sent once the command is in (flush_truth): not on the loop's path
             truth = self.plant.truth()
-            self._truth_msg = plant_truth_msg(ns, truth.x_h, truth.x_e, finished=last, msg=self._truth_msg)
-            self.pub_truth.publish(self._truth_msg)
+            self._truth_pending = (ns, truth.x_h.copy(), truth.x_e.copy(), last)
         if self.pub_clock is not None:
             c = ClockMsg()
             c.clock = T.to_stamp(ns)
             self.pub_clock.publish(c)
         self.published += 1
 
-    def on_command(self, msg: ValveCommand):
-        ns = T.stamp_ns(msg.header)
+    def flush_truth(self):
+        """Publish the ground truth of the newest sample, if not done yet."""
+        if self._truth_pending is None:
+            return
+        ns, x_h, x_e, last = self._truth_pending
+        self._truth_pending = None
+        if self._truth_wire is None:
+            self._truth_wire = WireMessage(plant_truth_msg(ns, x_h, x_e, finished=last))
+        self.pub_truth.publish(plant_truth_msg(ns, x_h, x_e, finished=last, msg=self._truth_wire).tobytes())
+
+    def on_command(self, data: bytes):
         try:
+            msg = self.decode_command(data)
+            ns = T.stamp_ns(msg.header)
             u = u_from_valve_command(msg)
         except ValueError as exc:
             self.get_logger().error(f"rejected valve command: {exc}", throttle_duration_sec=1.0)
@@ -163,12 +180,15 @@ class PlantNode(Node):
                     self.late += 1
             self.u = u
             self.u_at = time.monotonic()
+            self.flush_truth()
             return
         if ns != self.pending_ns or self.finished:
             return  # an old or duplicate answer
+        self.flush_truth()
         self.step(u)
 
     def step(self, u):
+        self.flush_truth()
         if self.k >= self.n_steps:
             self.stop("")
             return
@@ -207,6 +227,7 @@ class PlantNode(Node):
         if self.finished:
             return
         self.fault = fault
+        self.flush_truth()
         if fault:
             self.get_logger().error(fault)
         if fault:  # the last good sample was published already; report the fault under its stamp

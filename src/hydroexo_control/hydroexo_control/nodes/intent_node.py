@@ -32,6 +32,7 @@ from ..ros.run_config import resolve_run
 from ..ros.runtime import run_node
 from ..ros.safety import FaultLatch, diagnostics
 from ..ros.sync import StampSynchronizer
+from ..ros.wire import Decoder, WireMessage
 
 
 class IntentNode(Node):
@@ -49,13 +50,20 @@ class IntentNode(Node):
         self.last_out = None
         self.last_ns = None
         self.published = 0
-        self._msg = None  # reused every sample (rclpy serializes on publish)
+        self._wire = None  # the intent's CDR bytes, refilled in place every sample (ros/wire.py)
         self.create_service(Trigger, "~/clear_fault", self.on_clear)
         self.create_timer(0.5, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.decoders = {T.JOINT_STATES: Decoder(JointState), T.WRENCH: Decoder(WrenchStamped)}
         for typ, topic in ((JointState, T.JOINT_STATES), (WrenchStamped, T.WRENCH)):
-            self.create_subscription(typ, topic, lambda msg, topic=topic: self.on_message(topic, msg), T.QOS)
+            self.create_subscription(typ, topic, lambda data, topic=topic: self.on_message(topic, data), T.QOS,
+                                     raw=True)
 
-    def on_message(self, topic, msg):
+    def on_message(self, topic, data: bytes):
+        try:
+            msg = self.decoders[topic](data)
+        except ValueError as exc:
+            self.get_logger().error(f"dropped an undecodable message on {topic}: {exc}", throttle_duration_sec=1.0)
+            return
         done = self.sync.add(topic, T.stamp_ns(msg.header), msg)
         if done is None:
             return
@@ -85,16 +93,18 @@ class IntentNode(Node):
                 self.hold(ns)
                 return
         self.last_out = out
-        self._msg = intent_msg(ns, out, self._msg)
-        self.pub.publish(self._msg)
-        self.published += 1
+        self.publish_intent(ns, out)
 
     def hold(self, ns: int):
         """Re-publish the last good intent under stamp ``ns`` (nothing before the first good one)."""
         if self.last_out is not None:
-            self._msg = intent_msg(ns, self.last_out, self._msg)
-            self.pub.publish(self._msg)
-            self.published += 1
+            self.publish_intent(ns, self.last_out)
+
+    def publish_intent(self, ns: int, out):
+        if self._wire is None:
+            self._wire = WireMessage(intent_msg(ns, out))
+        self.pub.publish(intent_msg(ns, out, self._wire).tobytes())
+        self.published += 1
 
     def on_clear(self, _request, response):
         old = self.latch.clear()

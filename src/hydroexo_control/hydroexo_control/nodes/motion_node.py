@@ -36,6 +36,7 @@ from ..ros.run_config import resolve_run
 from ..ros.runtime import run_node
 from ..ros.safety import FaultLatch, diagnostics
 from ..ros.sync import StampSynchronizer
+from ..ros.wire import Decoder, WireMessage
 
 SCHEMA = COMMON | {
     "intent_timeout_s": Field("float", "safe state if measurements arrive but no intent for this long [s] "
@@ -57,7 +58,7 @@ class MotionNode(Node):
         self.safe_commands = 0
         self.stale_recoveries = 0
         self.published = 0
-        self._cmd_msg = self._state_msg = None  # reused every sample (rclpy serializes on publish)
+        self._cmd_wire = self._state_wire = None  # CDR bytes refilled in place every sample (ros/wire.py)
         self.last_ns = None
         self.last_safe_ns = None
         self.last_js_at = None
@@ -67,8 +68,11 @@ class MotionNode(Node):
         self.pub_cmd = self.create_publisher(ValveCommand, T.VALVE_COMMAND, T.QOS_PUB)
         self.pub_state = self.create_publisher(ControllerState, T.CONTROLLER_STATE, T.QOS_PUB)
         self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS_PUB)
-        for typ, topic in zip((JointState, ActuatorState, WrenchStamped, MotionIntent), topics):
-            self.create_subscription(typ, topic, lambda msg, topic=topic: self.on_message(topic, msg), T.QOS)
+        types = (JointState, ActuatorState, WrenchStamped, MotionIntent)
+        self.decoders = {topic: Decoder(typ) for typ, topic in zip(types, topics)}
+        for typ, topic in zip(types, topics):
+            self.create_subscription(typ, topic, lambda data, topic=topic: self.on_message(topic, data), T.QOS,
+                                     raw=True)
         self.create_service(Trigger, "~/clear_fault", self.on_clear)
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.timeout = self.p["intent_timeout_s"] if self.run.mode == "realtime" else self.p["lockstep_intent_timeout_s"]
@@ -77,7 +81,12 @@ class MotionNode(Node):
         self.create_timer(0.5, self.publish_diagnostics, clock=self.wall)
 
     # ------------------------------------------------------------------ samples
-    def on_message(self, topic, msg):
+    def on_message(self, topic, data: bytes):
+        try:
+            msg = self.decoders[topic](data)
+        except ValueError as exc:
+            self.get_logger().error(f"dropped an undecodable message on {topic}: {exc}", throttle_duration_sec=1.0)
+            return
         ns = T.stamp_ns(msg.header)
         if self.latch.active and self.latch.kind == "bad":  # answer every new sample at once, whatever arrives
             if topic == T.JOINT_STATES and (self.last_safe_ns is None or ns > self.last_safe_ns):
@@ -116,13 +125,17 @@ class MotionNode(Node):
         cmd = self.motion.update(meas.t, meas, q_m)
         low = self.motion.low_level
         self.sequence += 1
-        self._cmd_msg = valve_command_msg(ns, cmd.u, cmd.low_level.saturated, self.sequence, msg=self._cmd_msg)
-        self.pub_cmd.publish(self._cmd_msg)
+        cmd_args = (ns, cmd.u, cmd.low_level.saturated, self.sequence)
+        if self._cmd_wire is None:
+            self._cmd_wire = WireMessage(valve_command_msg(*cmd_args))
+        self.pub_cmd.publish(valve_command_msg(*cmd_args, msg=self._cmd_wire).tobytes())
         self.published += 1
         arc = isinstance(low, ArcController)
-        self._state_msg = controller_state_msg(ns, self.motion.kind, cmd, low.theta if arc else None,
-                                               low.theta_o if arc else None, low.saturation_count, msg=self._state_msg)
-        self.pub_state.publish(self._state_msg)
+        state_args = (ns, self.motion.kind, cmd, low.theta if arc else None, low.theta_o if arc else None,
+                      low.saturation_count)
+        if self._state_wire is None:
+            self._state_wire = WireMessage(controller_state_msg(*state_args))
+        self.pub_state.publish(controller_state_msg(*state_args, msg=self._state_wire).tobytes())
 
     def safe(self, ns: int):
         """Answer sample ``ns`` with zero valve flow, flagged safe_state."""

@@ -1,0 +1,354 @@
+"""ROS 2 messages as their CDR bytes: read and write them without building rclpy message objects.
+
+On every publish rclpy copies a Python message into a C struct and serializes it; on every take it
+deserializes and builds the Python object again. In the 1 kHz graph (about 14 deliveries per
+sample, one thread in the default layout) that conversion was the largest single cost (README,
+Performance). The nodes on the control loop therefore publish serialized bytes
+(``Publisher.publish(bytes)``) and subscribe with ``raw=True``, and this module reads and writes
+those bytes.
+
+The encoding is plain CDR (XCDR1, the encapsulation every ROS 2 RMW uses for these types):
+a 4-byte encapsulation header, then each primitive aligned to its own size (float64 to 8),
+counted relative to the end of that header; strings as uint32 length (with the NUL) + bytes + NUL;
+sequences as uint32 count + elements. A type's layout is compiled from the message class's own
+field list (``get_fields_and_field_types``), so it follows the ``.msg`` files and cannot drift.
+
+What is on the wire does not change: a hardware driver that publishes plain rclpy messages is read
+the same way, and anything this module does not read (a big-endian or XCDR2 encapsulation) is
+handed to rclpy's ``deserialize_message``, whose object has the same attribute names.
+"""
+from __future__ import annotations
+
+import importlib
+import re
+import struct
+from functools import lru_cache
+from types import SimpleNamespace
+
+import numpy as np
+
+__all__ = ["decode", "Decoder", "encode", "WireMessage", "layout"]
+
+#: rosidl primitive type -> (struct code, size in bytes = CDR alignment)
+_PRIMITIVES = {
+    "double": ("d", 8), "float": ("f", 4), "int64": ("q", 8), "uint64": ("Q", 8), "int32": ("i", 4),
+    "uint32": ("I", 4), "int16": ("h", 2), "uint16": ("H", 2), "int8": ("b", 1), "uint8": ("B", 1),
+    "octet": ("B", 1), "char": ("B", 1), "boolean": ("?", 1),
+}
+_CDR_LE = b"\x00\x01"  # encapsulation id of plain little-endian CDR
+_U32 = struct.Struct("<I")
+_SEQ = re.compile(r"^sequence<(.+?)(?:, ?\d+)?>$")
+_ARRAY = re.compile(r"^(.+)\[(\d+)\]$")
+
+
+class _Field:
+    """One field of a layout. ``kind``: 'prim' | 'string' | 'msg'; ``count``: None (scalar),
+    an int (fixed array) or -1 (sequence)."""
+
+    __slots__ = ("name", "kind", "code", "size", "dtype", "count", "sub", "unpack")
+
+    def __init__(self, name, kind, count, code="", size=0, sub=None):
+        self.name, self.kind, self.count, self.code, self.size, self.sub = name, kind, count, code, size, sub
+        self.dtype = np.dtype("<" + code) if kind == "prim" else None
+        self.unpack = struct.Struct("<" + code).unpack_from if kind == "prim" else None
+
+
+@lru_cache(maxsize=None)
+def layout(msg_class) -> tuple[_Field, ...]:
+    """The CDR layout of a message class, compiled once from its rosidl field list."""
+    fields = []
+    for name, typ in msg_class.get_fields_and_field_types().items():
+        count = None
+        m = _SEQ.match(typ)
+        if m:
+            typ, count = m.group(1), -1
+        else:
+            m = _ARRAY.match(typ)
+            if m:
+                typ, count = m.group(1), int(m.group(2))
+        if typ in _PRIMITIVES:
+            code, size = _PRIMITIVES[typ]
+            fields.append(_Field(name, "prim", count, code, size))
+        elif typ == "string" or typ.startswith("string<"):
+            fields.append(_Field(name, "string", count))
+        elif "/" in typ:
+            pkg, cls = typ.split("/")
+            sub = getattr(importlib.import_module(f"{pkg}.msg"), cls)
+            fields.append(_Field(name, "msg", count, sub=sub))
+        else:
+            raise TypeError(f"{msg_class.__name__}.{name}: type {typ!r} is not supported by hydroexo's CDR codec")
+    return tuple(fields)
+
+
+def _align(pos: int, n: int) -> int:
+    """``pos`` (absolute) rounded up to a multiple of ``n`` counted from the end of the 4-byte header."""
+    return pos + (-(pos - 4) % n)
+
+
+# ---------------------------------------------------------------------------------------- decode
+def decode(data: bytes, msg_class):
+    """The message in ``data`` (serialized ``msg_class``) as nested namespaces with the message's
+    field names: numbers as Python scalars, numeric arrays and sequences as read-only numpy views
+    onto ``data``, strings as ``str``, string arrays and sequences as tuples. Not plain little-endian CDR: rclpy's message object, which
+    has the same attribute names. Raises ValueError if ``data`` is shorter than its lengths say.
+    """
+    if data[:2] != _CDR_LE:
+        from rclpy.serialization import deserialize_message
+
+        return deserialize_message(data, msg_class)
+    try:
+        out, _ = _read_msg(layout(msg_class), data, 4, None)
+    except struct.error as exc:
+        raise ValueError(f"truncated {msg_class.__name__}: {exc}") from None
+    return out
+
+
+class Decoder:
+    """:func:`decode` for a stream of messages of one type, from one source, that keep their
+    strings and sequence lengths (a driver's joint names, frame id): the first message's layout is
+    kept, and each next message whose length fields and strings are byte-for-byte the same is read
+    at the known offsets (a few µs); any other message is walked again."""
+
+    def __init__(self, msg_class):
+        self.msg_class = msg_class
+        self._shape = None
+
+    def __call__(self, data: bytes):
+        shape = self._shape
+        if shape is None or data[:2] != _CDR_LE or len(data) < shape.size or \
+                [data[s] for s in shape.slices] != shape.expected:
+            if data[:2] != _CDR_LE:
+                return decode(data, self.msg_class)
+            try:
+                shape = self._shape = _Shape(layout(self.msg_class), data)
+            except struct.error as exc:
+                raise ValueError(f"truncated {self.msg_class.__name__}: {exc}") from None
+        return shape.build(data)
+
+
+class _Shape:
+    """Where a message's numbers are, given its length fields and strings (see :class:`Decoder`).
+
+    ``build`` is generated code, like ``dataclasses`` and ``namedtuple`` make theirs: one nested
+    constructor expression with every number read at its fixed offset."""
+
+    def __init__(self, fields, data):
+        walk = _Walk()
+        template, self.size = _read_msg(fields, data, 4, walk)
+        self.regions, self.numbers = walk.regions, walk.numbers
+        self.slices = [slice(a, b) for a, b in self.regions]
+        self.expected = [data[s] for s in self.slices]
+        env = {"NS": SimpleNamespace, "frombuffer": np.frombuffer}
+        body = self._expr(template, "", env)
+        exec(f"def build(data):\n    return {body}\n", env)  # noqa: S102 - generated from the layout only
+        self.build = env["build"]
+
+    def _expr(self, ns, prefix, env) -> str:
+        parts = []
+        for name, value in vars(ns).items():
+            path = prefix + name
+            if isinstance(value, SimpleNamespace):
+                parts.append(f"{name}={self._expr(value, path + '.', env)}")
+            elif path in self.numbers:
+                pos, dtype, count, unpack = self.numbers[path]
+                key = f"_{len(env)}"
+                if count is None:
+                    env[key] = unpack
+                    parts.append(f"{name}={key}(data, {pos})[0]")
+                else:
+                    env[key] = dtype
+                    parts.append(f"{name}=frombuffer(data, {key}, {count}, {pos})")
+            else:  # a string or a tuple of strings: the same in every message of this shape
+                key = f"_{len(env)}"
+                env[key] = value
+                parts.append(f"{name}={key}")
+        return "NS(" + ", ".join(parts) + ")"
+
+
+def _read_msg(fields, data, pos, shape, prefix=""):
+    ns = SimpleNamespace()
+    for f in fields:
+        value, pos = _read_field(f, data, pos, shape, prefix)
+        setattr(ns, f.name, value)
+    return ns, pos
+
+
+def _read_string(data, pos, shape):
+    pos = _align(pos, 4)
+    (n,) = _U32.unpack_from(data, pos)
+    if pos + 4 + n > len(data):
+        raise struct.error(f"string of {n} bytes at {pos + 4} past the end ({len(data)})")
+    if shape is not None:
+        shape.regions.append((pos, pos + 4 + n))
+    return (data[pos + 4:pos + 3 + n].decode() if n else ""), pos + 4 + n
+
+
+def _read_field(f, data, pos, shape, prefix):
+    count = f.count
+    if count == -1:
+        pos = _align(pos, 4)
+        (count,) = _U32.unpack_from(data, pos)
+        if shape is not None:
+            shape.regions.append((pos, pos + 4))
+        pos += 4
+    if f.kind == "prim":
+        if count is None:
+            pos = _align(pos, f.size)
+            if shape is not None:
+                shape.numbers[prefix + f.name] = (pos, f.dtype, None, f.unpack)
+            return f.unpack(data, pos)[0], pos + f.size
+        if count:  # an empty sequence is not aligned
+            pos = _align(pos, f.size)
+        end = pos + count * f.size
+        if end > len(data):
+            raise struct.error(f"{count} x {f.code} at {pos} past the end ({len(data)})")
+        if shape is not None:
+            shape.numbers[prefix + f.name] = (pos, f.dtype, count, None)
+        return np.frombuffer(data, f.dtype, count, pos), end
+    if f.kind == "string":
+        if count is None:
+            return _read_string(data, pos, shape)
+        out = []
+        for _ in range(count):
+            s, pos = _read_string(data, pos, shape)
+            out.append(s)
+        return tuple(out), pos
+    sub = layout(f.sub)
+    if count is None:
+        return _read_msg(sub, data, pos, shape, prefix + f.name + ".")
+    if shape is not None:
+        raise TypeError(f"{f.name}: arrays of messages are not kept by Decoder; use decode()")
+    out = []
+    for _ in range(count):
+        m, pos = _read_msg(sub, data, pos, None)
+        out.append(m)
+    return out, pos
+
+
+# ---------------------------------------------------------------------------------------- encode
+def encode(msg, msg_class=None) -> bytes:
+    """``msg`` (an rclpy message, or anything with its fields, e.g. what :func:`decode` returns, then
+    with ``msg_class``) as little-endian CDR bytes, padding zeroed. The same bytes rclpy's
+    ``serialize_message`` sends, up to the padding (which Fast DDS leaves uninitialised)."""
+    buf = bytearray(_CDR_LE + b"\x00\x00")
+    _write_msg(layout(msg_class or type(msg)), msg, buf)
+    return bytes(buf)
+
+
+def _pad(buf: bytearray, n: int):
+    buf.extend(b"\x00" * (-(len(buf) - 4) % n))
+
+
+def _write_string(buf, s: str):
+    raw = s.encode()
+    _pad(buf, 4)
+    buf += _U32.pack(len(raw) + 1) + raw + b"\x00"
+
+
+def _write_msg(fields, msg, buf):
+    for f in fields:
+        value = getattr(msg, f.name)
+        count = f.count
+        if count == -1:
+            count = len(value)
+            _pad(buf, 4)
+            buf += _U32.pack(count)
+        elif count is not None and len(value) != count:
+            raise ValueError(f"{f.name}: {len(value)} elements for a fixed array of {count}")
+        if f.kind == "prim":
+            if count is None:
+                _pad(buf, f.size)
+                buf += struct.pack("<" + f.code, value)
+            elif count:
+                _pad(buf, f.size)
+                buf += np.asarray(value, dtype=f.dtype).tobytes()
+        elif f.kind == "string":
+            for s in ([value] if count is None else value):
+                _write_string(buf, s)
+        else:
+            for m in ([value] if count is None else value):
+                _write_msg(layout(f.sub), m, buf)
+
+
+class _Walk:
+    """What a layout walk records: the length fields and strings, and where the numbers are."""
+
+    def __init__(self):
+        self.regions: list = []   # (start, end) of every length field and string
+        self.numbers: dict = {}   # path -> (pos, dtype, count | None, unpack)
+
+
+class _Fields:
+    """Attribute access to one (nested) message of a :class:`WireMessage`: numbers are written
+    into its bytes; strings can only be set to the value they already have."""
+
+    __slots__ = ("_views", "_strings", "_children")
+
+    def __init__(self, views: dict, strings: dict, children: dict):
+        object.__setattr__(self, "_views", views)
+        object.__setattr__(self, "_strings", strings)
+        object.__setattr__(self, "_children", children)
+
+    def __setattr__(self, name, value):
+        view = self._views.get(name)
+        if view is not None:
+            view[...] = value
+        elif name in self._strings:
+            now = self._strings[name]
+            if (tuple(value) if isinstance(now, tuple) else value) != now:
+                raise ValueError(f"{name} is fixed to {now!r} by the template of this WireMessage, got {value!r}")
+        else:
+            raise AttributeError(f"no settable field {name!r}")
+
+    def __getattr__(self, name):
+        for table in (self._views, self._children, self._strings):
+            if name in table:
+                return table[name]
+        raise AttributeError(name)
+
+
+class WireMessage(_Fields):
+    """A serialized message whose strings and sequence lengths are fixed by the template it was
+    made from, and whose numbers are written in place through numpy views onto its bytes.
+
+    It takes attribute assignments like the rclpy message (``wm.position = q``,
+    ``wm.wrench.force.x = 1.0``, ``wm.header.stamp.sec = 3``), so the functions that fill
+    messages fill it too; ``publisher.publish(wm.tobytes())`` sends it. Setting a string to another
+    value than the template's raises ValueError (build a new WireMessage for another shape).
+    """
+
+    __slots__ = ("msg_class", "buffer")
+
+    def __init__(self, template):
+        buffer = bytearray(encode(template))
+        walk = _Walk()
+        decoded, end = _read_msg(layout(type(template)), bytes(buffer), 4, walk)
+        if end != len(buffer):
+            raise AssertionError(f"layout walk ended at {end}, message has {len(buffer)} bytes")
+        levels: dict = {"": ({}, {}, {})}
+
+        def level(prefix):  # (views, strings, children) of the nested message at ``prefix``
+            if prefix not in levels:
+                parent, _, name = prefix[:-1].rpartition(".")
+                levels[prefix] = ({}, {}, {})
+                level(parent + "." if parent else "")[2][name] = _Fields(*levels[prefix])
+            return levels[prefix]
+
+        for path, (pos, dtype, count, _) in walk.numbers.items():
+            prefix, _, name = path.rpartition(".")
+            view = np.frombuffer(buffer, dtype, 1 if count is None else count, pos)
+            level(prefix + "." if prefix else "")[0][name] = view.reshape(() if count is None else (count,))
+
+        def strings(ns, prefix):
+            for name, value in vars(ns).items():
+                if isinstance(value, SimpleNamespace):
+                    strings(value, prefix + name + ".")
+                elif isinstance(value, (str, tuple)):
+                    level(prefix)[1][name] = value
+        strings(decoded, "")
+        super().__init__(*levels[""])
+        object.__setattr__(self, "msg_class", type(template))
+        object.__setattr__(self, "buffer", buffer)
+
+    def tobytes(self) -> bytes:
+        return bytes(self.buffer)

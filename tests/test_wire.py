@@ -1,0 +1,188 @@
+"""The CDR codec the loop's nodes use (ros/wire.py) against rclpy's own serialization.
+
+rclpy is the reference: bytes rclpy serializes decode to the message's values; bytes the codec
+writes deserialize in rclpy to the same message; WireMessage filled by the conversion functions
+equals the rclpy message they fill; a Decoder that keeps one shape re-walks whenever the shape
+changes. Random messages cover empty and odd-length strings (padding), empty sequences (which CDR
+does not align), NaN, bools and integer limits.
+"""
+import struct
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, PlantTruth, ValveCommand
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+
+from hydroexo_control.controllers.intent import IntentOutput
+from hydroexo_control.ros import conversions as C
+from hydroexo_control.ros.topics import set_stamp, stamp_ns
+from hydroexo_control.ros.wire import Decoder, WireMessage, decode, encode
+
+from test_conversions import _cmd, _meas
+
+TYPES = (JointState, WrenchStamped, ActuatorState, ControllerState, MotionIntent, PlantTruth, ValveCommand)
+
+
+def _plain(x):
+    """Nested plain Python values of a message or of what decode returns (NaN kept as a string)."""
+    if hasattr(x, "get_fields_and_field_types"):
+        return {k: _plain(getattr(x, k)) for k in x.get_fields_and_field_types()}
+    if hasattr(x, "__dict__"):
+        return {k: _plain(v) for k, v in vars(x).items()}
+    if isinstance(x, (list, tuple, np.ndarray)) or type(x).__name__ == "array":
+        return [_plain(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return "nan" if np.isnan(x) else float(x)
+    if isinstance(x, (np.bool_, bool)):
+        return bool(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def _random_string(rng):
+    return "".join(rng.choice(list("abcxyzé_ ")) for _ in range(int(rng.integers(0, 9))))
+
+
+def _random_msg(cls, rng):
+    """A message of ``cls`` with every field random (fixed arrays keep their size)."""
+    msg = cls()
+    for name, typ in cls.get_fields_and_field_types().items():
+        n = int(rng.integers(0, 6))
+        if typ == "std_msgs/Header":
+            msg.header.stamp = Time(sec=int(rng.integers(-2**31, 2**31)), nanosec=int(rng.integers(0, 10**9)))
+            msg.header.frame_id = _random_string(rng)
+        elif typ.startswith("geometry_msgs/"):
+            for part in ("force", "torque"):
+                v = getattr(msg.wrench, part)
+                v.x, v.y, v.z = (float(a) for a in rng.normal(size=3))
+        elif typ == "sequence<string>":
+            setattr(msg, name, [_random_string(rng) for _ in range(n)])
+        elif typ == "sequence<double>":
+            setattr(msg, name, [float(a) for a in rng.normal(size=n)])
+        elif typ == "sequence<boolean>":
+            setattr(msg, name, [bool(a) for a in rng.integers(0, 2, n)])
+        elif typ.startswith("double["):
+            v = rng.normal(size=len(getattr(msg, name)))
+            v[rng.random(v.size) < 0.1] = np.nan
+            setattr(msg, name, v)
+        elif typ == "string":
+            setattr(msg, name, _random_string(rng))
+        elif typ == "boolean":
+            setattr(msg, name, bool(rng.integers(0, 2)))
+        elif typ == "uint32":
+            setattr(msg, name, int(rng.choice([0, 1, 2**32 - 1, int(rng.integers(0, 2**32))])))
+        else:
+            raise AssertionError(f"test does not fill {cls.__name__}.{name}: {typ}")
+    return msg
+
+
+@pytest.mark.parametrize("cls", TYPES, ids=lambda c: c.__name__)
+def test_decode_and_encode_agree_with_rclpy(cls):
+    rng = np.random.default_rng(abs(hash(cls.__name__)) % 2**32)
+    for _ in range(60):
+        msg = _random_msg(cls, rng)
+        assert _plain(decode(serialize_message(msg), cls)) == _plain(msg)
+        assert _plain(deserialize_message(encode(msg), cls)) == _plain(msg)
+
+
+@pytest.mark.parametrize("cls", TYPES, ids=lambda c: c.__name__)
+def test_decoder_follows_a_stream_whose_shape_changes(cls):
+    """Runs of messages with one shape (the fast path), then a new shape: every message right."""
+    rng = np.random.default_rng(7)
+    decoder = Decoder(cls)
+    for _ in range(8):
+        base = _random_msg(cls, rng)
+        for _ in range(4):  # same strings and lengths, new numbers
+            msg = deserialize_message(serialize_message(base), cls)
+            set_stamp(msg, int(rng.integers(0, 2**40)))
+            for name, typ in cls.get_fields_and_field_types().items():
+                if "double" in typ:
+                    setattr(msg, name, rng.normal(size=len(getattr(msg, name))))
+            got = decoder(serialize_message(msg))
+            assert _plain(got) == _plain(msg)
+            assert stamp_ns(got.header) == stamp_ns(msg.header)
+
+
+def test_truncated_data_is_an_error_and_other_encodings_go_to_rclpy():
+    data = serialize_message(JointState(name=["ankle", "knee", "hip"], position=[1.0, 2.0, 3.0]))
+    with pytest.raises(ValueError, match="truncated"):
+        decode(data[:40], JointState)
+    decoder = Decoder(JointState)
+    decoder(data)
+    with pytest.raises(ValueError):
+        decoder(data[:20])
+    big_endian = b"\x00\x00\x00\x00" + struct.pack(">iI", 7, 9)  # builtin_interfaces/Time, CDR_BE
+    t = decode(big_endian, Time)
+    assert isinstance(t, Time) and (t.sec, t.nanosec) == (7, 9)
+
+
+def test_nested_message_sequences_decode():
+    arr = DiagnosticArray(status=[DiagnosticStatus(name="a", level=b"\x02", values=[KeyValue(key="k", value="v")]),
+                                  DiagnosticStatus(name="bc")])
+    got = decode(serialize_message(arr), DiagnosticArray)
+    assert [s.name for s in got.status] == ["a", "bc"] and got.status[0].values[0].value == "v"
+    assert got.status[0].level == 2
+
+
+def test_wire_messages_filled_by_the_conversions_equal_the_rclpy_messages():
+    """What the nodes publish (WireMessage bytes) is what the conversions' rclpy messages hold,
+    sample after sample (nothing of the previous one survives), and decodes back losslessly."""
+    rng = np.random.default_rng(3)
+    wires = intent_w = cmd_w = state_w = truth_w = None
+    decoders = {cls: Decoder(cls) for cls in TYPES}
+    for k, arc in enumerate([True, False, True, False]):
+        ns = 10**9 * k + 987
+        meas = _meas(rng, ns * 1e-9)
+        extra = [rng.normal(size=3) for _ in range(3)]
+        fresh = C.measurement_msgs(ns, meas, *extra)
+        wires = wires or tuple(WireMessage(m) for m in fresh)
+        C.measurement_msgs(ns, meas, *extra, out=wires)
+        for w, m in zip(wires, fresh):
+            assert _plain(deserialize_message(w.tobytes(), type(m))) == _plain(m)
+        got = C.measurements_from_msgs(*(decoders[type(m)](w.tobytes()) for w, m in zip(wires, fresh)))
+        for name in ("q", "qd", "p1", "p2", "f_hm"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(meas, name))
+        assert got.t == ns * 1e-9
+
+        out = IntentOutput(meas.t, *(rng.normal(size=3) for _ in range(4)), rng.normal(size=6), False)
+        intent_w = intent_w or WireMessage(C.intent_msg(ns, out))
+        C.intent_msg(ns, out, intent_w)
+        assert _plain(deserialize_message(intent_w.tobytes(), MotionIntent)) == _plain(C.intent_msg(ns, out))
+
+        cmd = _cmd(rng, meas.t, arc)
+        cmd_w = cmd_w or WireMessage(C.valve_command_msg(ns, cmd.u, cmd.low_level.saturated, k))
+        C.valve_command_msg(ns, cmd.u, cmd.low_level.saturated, k, msg=cmd_w)
+        assert _plain(deserialize_message(cmd_w.tobytes(), ValveCommand)) == \
+            _plain(C.valve_command_msg(ns, cmd.u, cmd.low_level.saturated, k))
+        np.testing.assert_array_equal(C.u_from_valve_command(decoders[ValveCommand](cmd_w.tobytes())), cmd.u)
+
+        th = (rng.normal(size=17), rng.normal(size=17)) if arc else (None, None)  # NaN where C1 has none
+        state_w = state_w or WireMessage(C.controller_state_msg(ns, "c3", cmd, *th, k))
+        C.controller_state_msg(ns, "c3", cmd, *th, k, msg=state_w)
+        assert _plain(deserialize_message(state_w.tobytes(), ControllerState)) == \
+            _plain(C.controller_state_msg(ns, "c3", cmd, *th, k))
+
+        x_h, x_e = rng.normal(size=3), rng.normal(size=3)
+        truth_w = truth_w or WireMessage(C.plant_truth_msg(ns, x_h, x_e))
+        C.plant_truth_msg(ns, x_h, x_e, finished=bool(k % 2), msg=truth_w)
+        assert _plain(deserialize_message(truth_w.tobytes(), PlantTruth)) == \
+            _plain(C.plant_truth_msg(ns, x_h, x_e, finished=bool(k % 2)))
+
+
+def test_a_wire_message_keeps_its_strings():
+    """Strings and sequence lengths are fixed by the template: another value is refused, not sent."""
+    w = WireMessage(C.controller_state_msg(0, "c3", _cmd(np.random.default_rng(0), 0.0, True)))
+    w.low_level = "c3"  # the same value is fine
+    with pytest.raises(ValueError, match="fixed"):
+        w.low_level = "c1"
+    with pytest.raises(ValueError, match="fixed"):
+        w.fault_reason = "a fault"
+    with pytest.raises(ValueError):
+        w.theta_q = np.zeros(5)  # a fixed array of 17
+    with pytest.raises(AttributeError):
+        w.no_such_field = 1.0
