@@ -561,25 +561,3 @@ def test_cli_info_recovers_an_unclosed_bag_and_says_so(tmp_path):
     assert "recovered after an unclean shutdown" in res.stdout
     again = _cli(tmp_path, "info", crashed)
     assert again.returncode == 0 and "not closed cleanly" not in again.stderr
-
-
-def test_the_monitor_reads_the_wrench_in_place_exactly_as_a_full_decode():
-    """The monitor reads F_x, F_y, τ_z and the stamp straight from the CDR bytes: the same numbers
-    as rclpy's deserializer, for any frame id length (it shifts the wrench) and extreme values."""
-    from geometry_msgs.msg import WrenchStamped
-    from rclpy.serialization import serialize_message
-
-    from hydroexo_control.nodes.monitor_node import wrench_sample
-
-    rng = np.random.default_rng(11)
-    for frame in ("", "a", "back_plate", "x" * 13):
-        for _ in range(20):
-            m = WrenchStamped()
-            m.header.frame_id = frame
-            m.header.stamp.sec, m.header.stamp.nanosec = int(rng.integers(-2**31, 2**31)), int(rng.integers(0, 10**9))
-            v = rng.normal(scale=1e3, size=6)
-            m.wrench.force.x, m.wrench.force.y, m.wrench.force.z = v[:3]
-            m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z = v[3:]
-            ns, fx, fy, tz = wrench_sample(serialize_message(m))
-            assert ns == m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-            assert (fx, fy, tz) == (v[0], v[1], v[5])

@@ -23,7 +23,8 @@ from hydroexo_control.signals import Disturbance
 __all__ = ["HydraulicExoPlant", "PlantDisturbances", "PlantFault", "MeasurementNoise", "PlantTruth", "with_substeps"]
 
 
-_HUMAN_BLOCK = 1000  # control periods of human motion computed per call
+_HUMAN_BLOCK = 100  # control periods of human motion per call: as cheap per step as 1000 (0.5 µs), and
+# short enough (0.05 ms) not to stall a 1 kHz realtime tick, which 1000 did (1-4 ms, once a second)
 
 
 class PlantFault(RuntimeError):

@@ -6,7 +6,10 @@ wrench) plus the simulation's ground truth, and applies the valve commands it re
 * lockstep: the plant publishes sample k (and /clock = t_k), waits for the valve command stamped
   t_k, steps one control period with it, publishes sample k+1. Deterministic.
 * realtime: a 1 kHz wall-clock timer steps the plant with the latest command (zero-order hold) and
-  publishes; the node measures the sense-to-actuate latency of every command.
+  publishes; the node measures the sense-to-actuate latency of every command. Samples are stamped
+  with the plant's own time, t_start + k·dt on the wall clock: a tick that fires late (or is
+  skipped) does not change how far the simulated machine moved, so the controllers' dt stays the
+  plant's step, as a real machine's stamps follow its physics.
 """
 from __future__ import annotations
 
@@ -84,6 +87,7 @@ class PlantNode(Node):
         self.latencies: list[float] = []
         self.late = 0
         self.t_start = None
+        self.t0_ns = 0  # stamp of sample 0 (realtime: the wall-clock time the run started)
         self.t0_wall = time.monotonic()
         self.ready_since = None
         self.start_timer = self.create_timer(0.05, self.try_start, clock=self.wall)
@@ -110,6 +114,8 @@ class PlantNode(Node):
             return
         self.start_timer.cancel()
         self.t_start = time.monotonic()
+        if self.run.mode == "realtime":  # stamps: wall-clock (ROS time) at start + simulated time
+            self.t0_ns = self.get_clock().now().nanoseconds
         if self.run.mode == "lockstep":
             self.create_timer(0.5, self.watchdog, clock=self.wall)
             self.publish_sample()
@@ -122,9 +128,7 @@ class PlantNode(Node):
         return self.k * self.dt_ns
 
     def publish_sample(self, finished: bool = False):
-        ns = self.stamp()
-        if self.run.mode == "realtime":
-            ns = self.get_clock().now().nanoseconds
+        ns = self.stamp() + self.t0_ns
         meas = self.plant.measure()
         m = self.plant.model
         torque = m.actuator_torque(meas.q, meas.p1, meas.p2)
@@ -237,14 +241,16 @@ class PlantNode(Node):
         self.publish_diagnostics(final=True)
         self.finished, self.exit_code = True, code
 
-    def timing(self) -> dict:
+    def timing(self, window: int | None = None) -> dict:
+        """Run timing; realtime latency statistics over the last ``window`` commands (None: all)."""
         wall = (time.monotonic() - self.t_start) if self.t_start else 0.0
         out = {"mode": self.run.mode, "steps": self.k, "samples_published": self.published, "wall_s": wall,
                "rate_hz": self.k / wall if wall > 0 else 0.0}
         if self.run.mode == "realtime":
-            lat = np.array(self.latencies) * 1e3
-            out.update(commands_received=int(lat.size), late=self.late, stale_ticks=self.stale_ticks,
-                       missing=max(0, self.k - int(lat.size)),
+            received = len(self.latencies)
+            lat = np.array(self.latencies[-window:] if window else self.latencies) * 1e3
+            out.update(commands_received=received, late=self.late, stale_ticks=self.stale_ticks,
+                       missing=max(0, self.k - received),
                        latency_ms_p50=float(np.percentile(lat, 50)) if lat.size else None,
                        latency_ms_p99=float(np.percentile(lat, 99)) if lat.size else None,
                        latency_ms_max=float(lat.max()) if lat.size else None)
@@ -253,7 +259,9 @@ class PlantNode(Node):
     def publish_diagnostics(self, final: bool = False):
         stamp = self.get_clock().now().to_msg() if self.run.mode == "realtime" else T.to_stamp(self.stamp())
         level = DiagnosticStatus.ERROR if self.fault else DiagnosticStatus.OK
-        values = self.timing() | {"t_s": self.k * self.run.gains.dt, "final": final}
+        # while running, latency statistics of the last second only: over the whole run they cost a
+        # millisecond of the 1 kHz loop by the end of a long run
+        values = self.timing(None if final else 1000) | {"t_s": self.k * self.run.gains.dt, "final": final}
         self.pub_diag.publish(diagnostics(stamp, "hydroexo_plant", "simulator", level,
                                           self.fault or ("finished" if final else "running"), values))
 

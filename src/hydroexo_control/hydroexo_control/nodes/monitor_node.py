@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import struct
 import sys
 import time
 from pathlib import Path
@@ -29,6 +28,7 @@ from ..ros import topics as T
 from ..ros.params import COMMON, read_node_parameters
 from ..ros.run_config import resolve_run
 from ..ros.runtime import hosted_nodes, run_node
+from ..ros.wire import Decoder
 
 SCHEMA = COMMON | {
     "record_dir": Field("str", "rosbag2 (MCAP) output folder; empty = do not record", default=""),
@@ -59,6 +59,7 @@ class MonitorNode(Node):
         # per topic, the CDR bytes in arrival order: bytes are not tracked by the garbage collector,
         # (topic, bytes) tuples would be — 7000 more per second for every full collection to walk
         self.raw: dict[str, list[bytes]] = {topic: [] for topic in _TYPES}
+        self.decoders = {topic: Decoder(typ) for topic, typ in _TYPES.items() if topic != T.DIAGNOSTICS}
         self.truth_seen = False
         self.f_sq, self.f_n, self.last_ns = [0.0, 0.0, 0.0], 0, None  # running Σ F², count, newest stamp
         self.last_controller_state = None
@@ -105,7 +106,7 @@ class MonitorNode(Node):
                 truths.append(data)
         if truths and not self.finished:
             # only the plant's last message of a run says finished (or fault): decode the newest one
-            msg = deserialize_message(truths[-1], PlantTruth)
+            msg = self.decoders[T.PLANT_TRUTH](truths[-1])
             # a fault report carries no pose; any truth before it did
             self.truth_seen = self.truth_seen or len(truths) > 1 or not msg.fault
             if msg.fault:
@@ -115,15 +116,16 @@ class MonitorNode(Node):
 
     def on_raw(self, topic: str, data: bytes, recv_ns: int):
         """Record, and keep the bytes: messages are decoded in bulk at the end (a 1 kHz graph sends
-        ~7000 messages/s, and decoding them live would cost the monitor most of a core). Live, only
-        the wrench's three numbers are read (running RMS) and diagnostics decoded; :meth:`drain`
-        decodes the newest plant truth."""
+        ~7000 messages/s). Live, only the wrench (running RMS) and diagnostics are decoded;
+        :meth:`drain` decodes the newest plant truth."""
         if self.finished:  # the summary is written and the bag closed: late messages are not part of the run
             return
         if self.recorder is not None:
             self.recorder.write(topic, data, recv_ns)
         if topic == T.WRENCH:
-            self.last_ns, fx, fy, tz = wrench_sample(data)
+            w = self.decoders[T.WRENCH](data)
+            self.last_ns, f, tau = T.stamp_ns(w.header), w.wrench.force, w.wrench.torque
+            fx, fy, tz = f.x, f.y, tau.z
             sq = self.f_sq
             sq[0] += fx * fx
             sq[1] += fy * fy
@@ -152,7 +154,7 @@ class MonitorNode(Node):
         """Decode the buffered messages into per-stamp samples."""
         raw, self.raw = self.raw, {topic: [] for topic in _TYPES}
         for topic, data in ((topic, data) for topic, items in raw.items() for data in items):
-            msg = deserialize_message(data, _TYPES[topic])
+            msg = self.decoders[topic](data)
             slot = self.samples.setdefault(T.stamp_ns(msg.header), {})
             if topic == T.JOINT_STATES:
                 slot["q"] = np.array(msg.position)
@@ -204,7 +206,7 @@ class MonitorNode(Node):
         f_rms = np.sqrt(np.array(self.f_sq) / self.f_n)
         err = "-"
         if self.last_controller_state is not None:
-            e = deserialize_message(self.last_controller_state, ControllerState).tracking_error
+            e = self.decoders[T.CONTROLLER_STATE](self.last_controller_state).tracking_error
             err = "[" + ", ".join(f"{x:.2e}" for x in e) + "] rad"
         print(f"[monitor] t = {self.last_ns * 1e-9:7.3f} s | F_rms = [{f_rms[0]:.3g} N, {f_rms[1]:.3g} N, {f_rms[2]:.3g} N m]"
               f" | tracking error {err} | {rate:6.0f} samples/s | faults: {self._faults() or 'none'}", flush=True)
@@ -254,24 +256,6 @@ class MonitorNode(Node):
         self.drain()
         self.finalize(interrupted=self.final_stamp is None)
         self.tap.destroy_node()
-
-
-_LE_STAMP, _LE_6D = struct.Struct("<iI"), struct.Struct("<6d")
-
-
-def wrench_sample(data: bytes) -> tuple[int, float, float, float]:
-    """(stamp [ns], F_x, F_y, τ_z) of a serialized geometry_msgs/WrenchStamped, read in place.
-
-    Little-endian CDR (the encapsulation's second byte is 1): the stamp follows the 4-byte
-    encapsulation header, and the wrench's six float64 end the message. 0.3 µs instead of 16 µs
-    for a full decode; any other encoding is decoded in full.
-    """
-    if len(data) >= 60 and data[1] == 1:
-        sec, nsec = _LE_STAMP.unpack_from(data, 4)
-        f = _LE_6D.unpack_from(data, len(data) - 48)
-        return sec * 1_000_000_000 + nsec, f[0], f[1], f[5]
-    msg = deserialize_message(data, WrenchStamped)
-    return T.stamp_ns(msg.header), msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z
 
 
 def _num(v: str):
