@@ -44,6 +44,8 @@ def test_lockstep_run_equals_the_batch_runner(tmp_path, scenario, high, low, dur
     for k in KEYS:
         np.testing.assert_allclose(_vals(got[k]), _vals(want[k]), rtol=1e-6, atol=0, equal_nan=True, err_msg=k)
     assert summary["samples"] == round(duration / 1e-3) + 1
+    # the timing is the plant's final report (a periodic one after it used to win: rates were low)
+    assert summary["timing"]["final"] is True and summary["timing"]["steps"] == round(duration / 1e-3)
     from hydroexo_control.bringup import LAYOUTS
 
     assert set(summary["processes"]) == set(LAYOUTS[layout])

@@ -48,7 +48,7 @@ class Harness:
             self.ex.spin_once(timeout_sec=0.05)
             assert time.monotonic() - t0 < timeout, "condition not met in time"
 
-    def sample(self, k, q=Q0, p1=2e7, n_pos=3, stamp_ns=None):
+    def sample(self, k, q=Q0, p1=2e7, n_pos=3, stamp_ns=None, intent=True):
         ns = k * 1_000_000 if stamp_ns is None else stamp_ns
         st = T.to_stamp(ns)
         js = JointState(name=["ankle", "knee", "hip"][:n_pos], position=list(q)[:n_pos], velocity=[0.0] * n_pos,
@@ -62,7 +62,8 @@ class Harness:
         it = MotionIntent(x_m=[0.0] * 3, q_m=list(Q0), force_integral=[0.0] * 3, theta_f=[0.0] * 6, z1=[0.0] * 3)
         it.header.stamp = st
         for topic, msg in ((T.JOINT_STATES, js), (T.ACTUATOR_STATE, act), (T.WRENCH, wr), (T.MOTION_INTENT, it)):
-            self.pubs[topic].publish(msg)
+            if intent or topic != T.MOTION_INTENT:
+                self.pubs[topic].publish(msg)
         self.spin_until(lambda: ns in self.commands)
         return self.commands[ns]
 
@@ -116,6 +117,43 @@ def test_bad_measurements_latch_the_safe_state_until_cleared(tmp_path):
     assert motion.returncode == 0, out  # the node never died
     assert out.count("FAULT") == 5, out  # each fault logged once (no flood), 1 + 4 cases
     assert "Traceback" not in out
+
+
+def test_after_a_short_outage_the_controller_resumes_and_after_a_long_one_it_is_reset(tmp_path):
+    """A missing intent puts the motion node in the safe state; when data come back within
+    stale_reset_after_s the controller goes on where it stopped, after a longer outage it is reset."""
+    env = ros_env(tmp_path)
+    params = tmp_path / "p.yaml"
+    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario": "set1", "high_level": "none",
+                                                                   "low_level": "c2"}},
+                                      "hydroexo_motion": {"ros__parameters": {"lockstep_intent_timeout_s": 0.05,
+                                                                              "stale_reset_after_s": 2.0}}}))
+    with Procs() as procs:
+        motion = procs.start(["-m", "hydroexo_control.nodes.motion_node", "--ros-args", "--params-file", str(params)],
+                             env)
+        h = Harness(env)
+        try:
+            h.spin_until(lambda: h.pubs[T.JOINT_STATES].get_subscription_count() >= 1
+                         and h.node.count_publishers(T.VALVE_COMMAND) >= 1)
+            time.sleep(0.5)
+            assert not any(h.sample(k).safe_state for k in range(5))
+            assert h.sample(5, intent=False).safe_state          # no intent: safe after 50 ms
+            # while latched, a sample is answered safe at once, then for real once complete
+            h.sample(6)
+            h.spin_until(lambda: not h.commands[6_000_000].safe_state, 10)  # back within 2 s: resumed
+            assert h.sample(7, intent=False).safe_state
+            t0 = time.monotonic()
+            h.spin_until(lambda: time.monotonic() - t0 > 2.5)
+            h.sample(8)
+            h.spin_until(lambda: not h.commands[8_000_000].safe_state, 10)  # back after 2.5 s: reset
+        finally:
+            h.close()
+        motion.send_signal(signal.SIGINT)
+        out, _ = motion.communicate(timeout=20)
+    assert motion.returncode == 0, out
+    resumes = [line for line in out.splitlines() if "data resumed after" in line]
+    assert len(resumes) == 2, out
+    assert "controller resumed where it stopped" in resumes[0] and "controller reset" in resumes[1], resumes
 
 
 def test_stale_intent_makes_the_motion_node_command_zero_flow(tmp_path):

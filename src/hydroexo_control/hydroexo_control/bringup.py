@@ -25,6 +25,7 @@ import yaml
 
 from .config import ConfigError, config_path, load_yaml
 from .nodes.compose import COMPONENTS
+from .realtime import RT_PRIORITY_ENV, CpuWakeupLatency
 
 __all__ = ["main", "NODES", "LAYOUTS"]
 
@@ -54,6 +55,8 @@ LAYOUTS = {
     "single": {"hydroexo_all": _process("monitor", "intent", "motion", "plant")},
 }
 DEFAULT_LAYOUT = "single"
+#: the nodes on the control loop's path (what --rt-priority raises)
+_LOOP_NODES = {"hydroexo_plant", "hydroexo_intent", "hydroexo_motion"}
 
 
 class GraphError(RuntimeError):
@@ -81,6 +84,13 @@ def _parse(argv):
                     help="processes: all nodes in one (single), plant | intent+motion | monitor (composed), "
                          f"one per node (separate); default {DEFAULT_LAYOUT}")
     ap.add_argument("--quiet", action="store_true", help="no live status line")
+    rt = ap.add_argument_group("real-time settings (Linux; need root or CAP_SYS_NICE; see README, Performance)")
+    rt.add_argument("--rt-priority", type=int, metavar="P",
+                    help="SCHED_FIFO priority (1-99) of the executor thread of every process hosting the "
+                         "plant, intent or motion node")
+    rt.add_argument("--cpu-wakeup-latency-us", type=int, metavar="US",
+                    help="hold /dev/cpu_dma_latency at US microseconds for the run (0: idle CPUs poll "
+                         "instead of sleeping), the PM QoS request cyclictest makes")
     return ap.parse_args(argv)
 
 
@@ -176,12 +186,16 @@ class Child:
 
 
 class Graph:
-    def __init__(self, params: Path, out: Path, env: dict, echo_monitor: bool, layout: str = DEFAULT_LAYOUT):
+    def __init__(self, params: Path, out: Path, env: dict, echo_monitor: bool, layout: str = DEFAULT_LAYOUT,
+                 rt_priority: int | None = None):
         self.children: dict[str, Child] = {}
         log_dir = out / "logs"
         log_dir.mkdir(parents=True, exist_ok=True)
         for name, (command, nodes) in LAYOUTS[layout].items():
-            self.children[name] = Child(name, command, nodes, params, env, log_dir,
+            child_env = env
+            if rt_priority and set(nodes) & _LOOP_NODES:
+                child_env = env | {RT_PRIORITY_ENV: str(rt_priority)}
+            self.children[name] = Child(name, command, nodes, params, child_env, log_dir,
                                         echo=("hydroexo_monitor" in nodes and echo_monitor))
 
     def process_of(self, node: str) -> Child:
@@ -250,9 +264,20 @@ def main(argv=None) -> int:
     try:
         params = _params_file(args, out)
         _validate(params)
-    except (ConfigError, ValueError) as exc:
+        if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
+            raise ValueError(f"--rt-priority must be in [1, 99], got {args.rt_priority}")
+        wakeup = CpuWakeupLatency(args.cpu_wakeup_latency_us) if args.cpu_wakeup_latency_us is not None else None
+    except (ConfigError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    try:
+        return _run(args, out, params)
+    finally:
+        if wakeup is not None:
+            wakeup.close()
+
+
+def _run(args, out: Path, params: Path) -> int:
     env = os.environ.copy()
     env.setdefault("ROS_DOMAIN_ID", "0")
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -266,8 +291,9 @@ def main(argv=None) -> int:
         stop_requested.append(signum)
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    graph = Graph(params, out, env, echo_monitor=not args.quiet, layout=args.layout)
-    code, extra = 0, {}
+    graph = Graph(params, out, env, echo_monitor=not args.quiet, layout=args.layout, rt_priority=args.rt_priority)
+    code, extra = 0, {"realtime_settings": {"rt_priority": args.rt_priority,
+                                            "cpu_wakeup_latency_us": args.cpu_wakeup_latency_us}}
     try:
         graph.wait_up(args.startup_timeout, env)
         t_start = time.monotonic()

@@ -257,6 +257,8 @@ class PlantNode(Node):
         return out
 
     def publish_diagnostics(self, final: bool = False):
+        if self.finished:  # the final report is out: a later periodic one would read as "running"
+            return
         stamp = self.get_clock().now().to_msg() if self.run.mode == "realtime" else T.to_stamp(self.stamp())
         level = DiagnosticStatus.ERROR if self.fault else DiagnosticStatus.OK
         # while running, latency statistics of the last second only: over the whole run they cost a

@@ -135,6 +135,8 @@ class MonitorNode(Node):
             msg = deserialize_message(data, DiagnosticArray)
             for st in msg.status:
                 if st.name == "hydroexo_plant":
+                    if self.plant_timing.get("final") is True:
+                        continue  # the plant's final report is its timing of the run
                     self.plant_timing = {kv.key: _num(kv.value) for kv in st.values}
                     if self.plant_timing.get("final") is True and self.final_stamp is None:
                         # the run's end when no plant truth is published (publish_truth false, or a

@@ -10,7 +10,8 @@ answered with the safe command — u = 0 V, zero valve flow, the cylinders lock 
 state. ``ros2 service call /hydroexo_motion/clear_fault std_srvs/srv/Trigger`` clears it; the
 controller then re-activates on the next good sample. A watchdog also commands the safe state when
 the motion intent goes stale while measurements still arrive; that fault clears itself as soon as
-a complete, valid sample arrives again (counted as ``stale_recoveries``).
+a complete, valid sample arrives again (counted as ``stale_recoveries``); after a short outage
+(``stale_reset_after_s``) the controller goes on where it stopped, after a longer one it is reset.
 """
 from __future__ import annotations
 
@@ -42,6 +43,10 @@ SCHEMA = COMMON | {
     "intent_timeout_s": Field("float", "safe state if measurements arrive but no intent for this long [s] "
                               "(realtime: a few periods; lockstep: wall time)", gt=0.0, default=0.005),
     "lockstep_intent_timeout_s": Field("float", "the same in lockstep mode [s] (wall clock)", gt=0.0, default=1.0),
+    "stale_reset_after_s": Field("float", "when data come back after a stale-data fault: an outage shorter than "
+                                 "this resumes the controller where it stopped (the valves were closed, its state "
+                                 "is still the machine's); a longer one resets it like a cleared fault [s] "
+                                 "(wall clock)", ge=0.0, default=0.1),
 }
 _ZERO = np.zeros(3)
 
@@ -62,6 +67,7 @@ class MotionNode(Node):
         self.last_ns = None
         self.last_safe_ns = None
         self.last_js_at = None
+        self.stale_since = None  # wall time (monotonic) the data went stale
         self.latch = FaultLatch(self.get_logger())
         topics = (T.JOINT_STATES, T.ACTUATOR_STATE, T.WRENCH, T.MOTION_INTENT)
         self.sync = StampSynchronizer(topics)
@@ -116,9 +122,15 @@ class MotionNode(Node):
             return
         self.last_ns = ns
         if self.latch.active:  # a stale-data fault, and the data are back
-            self.get_logger().warning("motion intent resumed: leaving the safe state")
+            outage = time.monotonic() - self.stale_since
+            # a reset after a dropout of a few ms (nominal estimates, observer re-initialised) was
+            # itself the disturbance that took a chamber past P_s in realtime runs
+            reset = outage > self.p["stale_reset_after_s"]
+            self.get_logger().warning(f"data resumed after {outage * 1e3:.1f} ms: leaving the safe state, "
+                                      + ("controller reset" if reset else "controller resumed where it stopped"))
             self.latch.clear()
             self.stale_recoveries += 1
+            self.active = self.active and not reset
         if not self.active:  # activate: differentiator at q_m(0), observer at q(0), estimates nominal
             self.motion.reset(meas, q_m)
             self.active = True
@@ -142,7 +154,8 @@ class MotionNode(Node):
         self.sequence += 1
         self.safe_commands += 1
         self.last_safe_ns = ns
-        self.active = False  # re-activate (reset) on the first good sample after a clear
+        if self.latch.kind != "stale":  # a stale-data fault decides when the data are back
+            self.active = False  # re-activate (reset) on the first good sample after a clear
         self.pub_cmd.publish(valve_command_msg(ns, _ZERO, [False] * 3, self.sequence, safe_state=True))
         self.published += 1
         st = ControllerState(low_level=self.motion.kind, fault=True, fault_reason=self.latch.reason)
@@ -160,11 +173,14 @@ class MotionNode(Node):
         if (self.run.mode == "realtime" and self.active and self.last_js_at is not None
                 and now - self.last_js_at > self.timeout and not self.latch.active):
             self.latch.trip(f"measurements stale: none for {(now - self.last_js_at) * 1e3:.1f} ms", kind="stale")
+            self.stale_since = self.last_js_at
             self.safe(self.last_ns or 0)
         stale = [s for s, t in self.waiting.items() if now - t > self.timeout]
         if not stale:
             return
         ns = max(stale)
+        if not self.latch.active:  # the outage began with the oldest sample left waiting
+            self.stale_since = min(self.waiting[s] for s in stale)
         self.latch.trip(f"motion intent stale: none for the sample at {ns * 1e-9:.3f} s within "
                         f"{self.timeout * 1e3:g} ms", ns * 1e-9, kind="stale")
         self.waiting = {s: t for s, t in self.waiting.items() if s > ns}

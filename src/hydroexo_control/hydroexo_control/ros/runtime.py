@@ -9,6 +9,7 @@ handlers) end the spin; each node's ``close()`` then runs before the executor is
 from __future__ import annotations
 
 import gc
+import os
 import sys
 import time
 
@@ -16,6 +17,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 
 from ..config import ConfigError
+from ..realtime import RT_PRIORITY_ENV, set_fifo_priority
 
 __all__ = ["run_node", "run_nodes", "hosted_nodes"]
 
@@ -51,6 +53,18 @@ def run_nodes(factories, args=None) -> int:
             return 2
     from rclpy.experimental import EventsExecutor
 
+    if os.environ.get(RT_PRIORITY_ENV):  # the launcher's --rt-priority, for the control loop's processes
+        try:
+            # now: the DDS threads exist already and keep their policy; the executor's inherit it
+            set_fifo_priority(int(os.environ[RT_PRIORITY_ENV]))
+            print(f"[{','.join(_HOSTED)}] executor thread at SCHED_FIFO priority {os.environ[RT_PRIORITY_ENV]}",
+                  flush=True)
+        except (OSError, ValueError) as exc:
+            print(f"[{','.join(_HOSTED)}] error: {exc}", file=sys.stderr, flush=True)
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown()
+            return 2
     # Everything built so far (modules, models, compiled kernels) lives as long as the process:
     # move it out of the collector's generations, so a full collection during the run walks only
     # what the run allocates (a pause of milliseconds otherwise, on a 1 kHz loop).
