@@ -21,3 +21,18 @@ def test_quick_bench_reports_every_quantity(tmp_path, capsys):
     assert ros["bare_ring_3_hops"]["rate_hz"] > 0 and ros["bare_ring_3_hops"]["loop_ms_p50"] > 0
     assert "rate_hz" in ros["realtime"] and "latency_ms_p99" in ros["realtime"]
     assert "per-tick compute" in capsys.readouterr().out
+    assert res["platform"]["default"]["wakeups"] == 500
+
+
+def test_the_tuned_realtime_measurement_runs_when_permitted():
+    """As root, the bench also measures realtime at the real-time settings, ring included."""
+    import pytest
+
+    from hydroexo_control.bench import TUNED, realtime_permitted, ros_graph
+
+    if not realtime_permitted():
+        pytest.skip("SCHED_FIFO / /dev/cpu_dma_latency not permitted here")
+    res = ros_graph(lockstep_s=0.2, realtime_s=0.3, ring_s=0.3, repeats=1, layouts=[], tuned_layout="single")
+    g = res["single+rt"]
+    assert g["settings"] == TUNED and g["lockstep"]["periods_per_s"] is None
+    assert g["realtime"]["rate_hz"] > 0 and g["bare_ring_3_hops"]["rate_hz"] > 0

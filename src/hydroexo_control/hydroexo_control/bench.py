@@ -28,6 +28,7 @@ import numpy as np
 
 from .experiments import RunSpec, load_scenario
 from .experiments.runner import build_rig, scenario_gains
+from .realtime import set_fifo_priority
 
 __all__ = ["main", "tick_times", "batch", "ros_graph"]
 
@@ -116,16 +117,58 @@ def ring_layout(layout: str) -> list[str]:
     return sorted(",".join(map(str, g)) for g in groups if g)
 
 
+#: the Linux real-time settings of the "tuned" realtime measurement (bringup's flags, README)
+TUNED = {"rt_priority": 50, "cpu_wakeup_latency_us": 0}
+
+
+def realtime_permitted() -> bool:
+    """Whether this process may use the tuned settings (SCHED_FIFO and /dev/cpu_dma_latency)."""
+    from .realtime import CpuWakeupLatency
+
+    try:
+        CpuWakeupLatency(0).close()
+        before = os.sched_getscheduler(0)
+        set_fifo_priority(1)
+        os.sched_setscheduler(0, before, os.sched_param(0))
+        return True
+    except OSError:
+        return False
+
+
+def platform_probe(seconds: float, tuned: bool) -> dict:
+    """How late a plain Python 1 kHz sleep loop wakes up on this machine (no ROS): the floor under
+    the graph's realtime numbers; with ``tuned``, under the same settings as the tuned runs."""
+    from .realtime import CpuWakeupLatency, wakeup_lateness
+
+    if not tuned:
+        return wakeup_lateness(seconds)
+    before = os.sched_getscheduler(0)
+    with CpuWakeupLatency(TUNED["cpu_wakeup_latency_us"]):
+        set_fifo_priority(TUNED["rt_priority"])
+        try:
+            return wakeup_lateness(seconds)
+        finally:
+            os.sched_setscheduler(0, before, os.sched_param(0))
+
+
 def _bringup(tmp: Path, name: str, args, env) -> dict:
     out = tmp / name
     subprocess.run([sys.executable, "-m", "hydroexo_control.bringup", "--out", str(out), "--quiet", "--no-record",
                     *args], env=env, capture_output=True, text=True, timeout=600)
     s = json.loads((out / "summary.json").read_text())
     procs = {n: p.get("cpu_cores") for n, p in s.get("processes", {}).items()}
-    return {"timing": s.get("timing", {}), "cpu_cores_per_node": procs, "stable": (s.get("runs") or [{}])[0].get("stable")}
+    run = (s.get("runs") or [{}])[0]
+    return {"timing": s.get("timing", {}), "cpu_cores_per_node": procs, "stable": run.get("stable"),
+            "plant_fault": run.get("fault")}
 
 
-def _ring(tmp: Path, layout: str, seconds: float, env) -> dict:
+def _ring(tmp: Path, layout: str, seconds: float, env, tuned: bool = False) -> dict:
+    """The bare ring laid out like ``layout``; ``tuned``: its processes at the tuned settings."""
+    from .realtime import RT_PRIORITY_ENV, CpuWakeupLatency
+
+    if tuned:
+        with CpuWakeupLatency(TUNED["cpu_wakeup_latency_us"]):
+            return _ring(tmp, layout, seconds, env | {RT_PRIORITY_ENV: str(TUNED["rt_priority"])})
     groups = ring_layout(layout)
     hops = sum(len(g.split(",")) for g in groups)
     procs = [subprocess.Popen([sys.executable, "-m", "hydroexo_control.bench_ring", g, str(hops), str(seconds)],
@@ -145,9 +188,11 @@ def _ring(tmp: Path, layout: str, seconds: float, env) -> dict:
                 p.wait()
 
 
-def ros_graph(lockstep_s: float, realtime_s: float, ring_s: float, repeats: int, layouts) -> dict:
+def ros_graph(lockstep_s: float, realtime_s: float, ring_s: float, repeats: int, layouts,
+              tuned_layout: str | None = None) -> dict:
     """For every process layout: lockstep throughput, realtime timing and the bare 3-hop ring laid
-    out the same way, ``repeats`` times each, interleaved (medians)."""
+    out the same way, ``repeats`` times each, interleaved (medians). ``tuned_layout``: also its
+    realtime runs and ring at the tuned settings (:data:`TUNED`), reported as ``<layout>+rt``."""
     out = {}
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
@@ -161,6 +206,15 @@ def ros_graph(lockstep_s: float, realtime_s: float, ring_s: float, repeats: int,
                                    env))
                 ring.append(_ring(tmp, layout, ring_s, env))
             out[layout] = _layout_result(lock, rt, ring)
+        if tuned_layout is not None:
+            flags = ["--rt-priority", str(TUNED["rt_priority"]), "--cpu-wakeup-latency-us",
+                     str(TUNED["cpu_wakeup_latency_us"])]
+            rt, ring = [], []
+            for i in range(repeats):
+                rt.append(_bringup(tmp, f"rt-tuned{i}", ["--mode", "realtime", "--duration", str(realtime_s),
+                                                         "--layout", tuned_layout, *flags], env))
+                ring.append(_ring(tmp, tuned_layout, ring_s, env, tuned=True))
+            out[f"{tuned_layout}+rt"] = _layout_result(None, rt, ring) | {"settings": TUNED}
     return out
 
 
@@ -170,7 +224,7 @@ def _layout_result(lock, rt, ring) -> dict:
         vals = [v for v in vals if isinstance(v, (int, float))]
         return statistics.median(vals) if vals else None
 
-    res = {"lockstep": {"periods_per_s": med(lock, "rate_hz"), "repeats": lock},
+    res = {"lockstep": {"periods_per_s": med(lock, "rate_hz") if lock else None, "repeats": lock or []},
            "realtime": {k: med(rt, k) for k in ("rate_hz", "latency_ms_p50", "latency_ms_p99", "latency_ms_max",
                                                "late", "missing", "stale_ticks", "steps")},
            "realtime_runs": rt,
@@ -200,13 +254,23 @@ def _table(res: dict) -> str:
     for k, v in b["runs"].items():
         lines.append(f"  {k:<24} real-time factor {v['realtime_factor']:6.2f}  ({v['simulated_s']:.2f} s in {v['wall_s']:.2f} s)")
     nan = float("nan")
+    for name, p in (res.get("platform") or {}).items():
+        lines += ["", f"machine wake-up lateness, plain Python 1 kHz sleep loop, {name}: p50 {p['late_ms_p50']:.3f} ms, "
+                      f"p99 {p['late_ms_p99']:.3f} ms, max {p['late_ms_max']:.2f} ms, > 1 ms: {p['over_1ms']}, "
+                      f"> 5 ms: {p['over_5ms']} of {p['wakeups']}"]
     for layout, g in (res.get("ros") or {}).items():
         rt, ring = g["realtime"], g["bare_ring_3_hops"]
-        lines += ["", f"ROS graph, layout {layout} ({' | '.join(ring_layout(layout))} for plant,intent,motion)",
-                  f"  lockstep: {g['lockstep']['periods_per_s'] or nan:.0f} control periods/s",
-                  f"  realtime: {rt['rate_hz'] or nan:.0f} Hz, sense-to-actuate p50 {rt['latency_ms_p50'] or nan:.2f} ms, "
+        base = layout.split("+")[0]
+        head = f"ROS graph, layout {layout} ({' | '.join(ring_layout(base))} for plant,intent,motion)"
+        if "settings" in g:
+            head += f", real-time settings {g['settings']}"
+        lines += ["", head]
+        if g["lockstep"]["periods_per_s"] is not None:
+            lines.append(f"  lockstep: {g['lockstep']['periods_per_s']:.0f} control periods/s")
+        faults = sum(1 for r in g["realtime_runs"] if r.get("plant_fault"))
+        lines += [f"  realtime: {rt['rate_hz'] or nan:.0f} Hz, sense-to-actuate p50 {rt['latency_ms_p50'] or nan:.2f} ms, "
                   f"p99 {rt['latency_ms_p99'] or nan:.2f} ms, max {rt['latency_ms_max'] or nan:.2f} ms, "
-                  f"late {rt['late']}, missing {rt['missing']}",
+                  f"late {rt['late']}, missing {rt['missing']}, runs ending in a plant fault {faults}/{len(g['realtime_runs'])}",
                   f"  bare rclpy 3-hop ring, same layout: {ring['rate_hz'] or nan:.0f} Hz, loop p50 "
                   f"{ring['loop_ms_p50'] or nan:.2f} ms, p99 {ring['loop_ms_p99'] or nan:.2f} ms; p99 ratio graph/ring "
                   f"{g['latency_p99_ratio_to_bare_ring'] or nan:.2f}",
@@ -220,6 +284,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="a few seconds in all (CI)")
     ap.add_argument("--out", type=Path, help="write the results as JSON")
     ap.add_argument("--no-ros", action="store_true", help="skip the ROS graph part")
+    ap.add_argument("--no-tuned", action="store_true", help="skip the realtime runs at the real-time settings "
+                                                             "(measured by default, without --quick, when permitted)")
     ap.add_argument("--layouts", help="comma-separated process layouts to measure (default: all of bringup's "
                                       "--layout choices; --quick: the bringup default)")
     args = ap.parse_args(argv)
@@ -233,9 +299,13 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     res = {"machine": machine(), "quick": q, "tick": tick_times(300 if q else 5000)}
     res["batch"] = batch(0.3 if q else None)
+    tuned = not q and not args.no_tuned and realtime_permitted()
     if not args.no_ros:
+        res["platform"] = {"default": platform_probe(0.5 if q else 5.0, tuned=False)}
+        if tuned:
+            res["platform"]["tuned"] = platform_probe(5.0, tuned=True)
         res["ros"] = ros_graph(lockstep_s=0.3 if q else 5.0, realtime_s=0.5 if q else 5.0, ring_s=0.5 if q else 5.0,
-                               repeats=1 if q else 3, layouts=layouts)
+                               repeats=1 if q else 3, layouts=layouts, tuned_layout=DEFAULT_LAYOUT if tuned else None)
     res["bench_wall_s"] = time.perf_counter() - t0
     print(_table(res))
     if args.out:

@@ -10,6 +10,7 @@ processes exactly like the graph it is compared with; the process with node 0 pr
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 
@@ -19,6 +20,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.experimental import EventsExecutor
 from sensor_msgs.msg import JointState
 
+from .realtime import RT_PRIORITY_ENV, set_fifo_priority
 from .ros.topics import QOS
 
 
@@ -46,6 +48,8 @@ def main(argv=None) -> int:
         node.create_subscription(JointState, f"/bench_ring/hop{role}", on_msg, QOS)
         ex.add_node(node)
         nodes.append(node)
+    if os.environ.get(RT_PRIORITY_ENV):  # like the graph's processes (ros/runtime.run_nodes)
+        set_fifo_priority(int(os.environ[RT_PRIORITY_ENV]))
     if 0 in roles:
         node, pub = nodes[roles.index(0)], pubs[0]
         t0 = time.monotonic()
