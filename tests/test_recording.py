@@ -561,3 +561,33 @@ def test_cli_info_recovers_an_unclosed_bag_and_says_so(tmp_path):
     assert "recovered after an unclean shutdown" in res.stdout
     again = _cli(tmp_path, "info", crashed)
     assert again.returncode == 0 and "not closed cleanly" not in again.stderr
+
+
+def test_a_safe_answer_after_the_real_one_does_not_replace_it_in_the_summary():
+    """At the end of a realtime run the motion node's watchdog answers the last sample once more,
+    with the safe command and NaN internals; the monitor keeps the first answer (the one the plant
+    used), so a clean run does not read as non-finite (stable: false)."""
+    from types import SimpleNamespace
+
+    from rclpy.serialization import serialize_message
+
+    from hydroexo_control.nodes.monitor_node import _TYPES, MonitorNode
+    from hydroexo_control.ros import conversions as C
+    from hydroexo_control.ros import topics as T
+    from hydroexo_control.ros.wire import Decoder
+    from test_conversions import _cmd
+
+    cmd = _cmd(np.random.default_rng(1), 0.005, True)
+    ns = 5_000_000
+    real_u = serialize_message(C.valve_command_msg(ns, cmd.u, cmd.low_level.saturated, 1))
+    safe_u = serialize_message(C.valve_command_msg(ns, np.zeros(3), [False] * 3, 2, safe_state=True))
+    real_state = serialize_message(C.controller_state_msg(ns, "c2", cmd))
+    safe_state = serialize_message(C.controller_state_msg(ns, "c2", cmd, fault="measurements stale"))
+    raw = {topic: [] for topic in _TYPES}
+    raw[T.VALVE_COMMAND] = [real_u, safe_u]
+    raw[T.CONTROLLER_STATE] = [real_state, safe_state]
+    fake = SimpleNamespace(raw=raw, samples={}, saturation_count=0,
+                           decoders={t: Decoder(c) for t, c in _TYPES.items() if t != T.DIAGNOSTICS})
+    MonitorNode.ingest(fake)
+    np.testing.assert_array_equal(fake.samples[ns]["u"], cmd.u)
+    np.testing.assert_array_equal(fake.samples[ns]["q_ref"], cmd.reference.q)
