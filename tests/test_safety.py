@@ -1,10 +1,12 @@
 """Faults: bad measurements, stale data, dying nodes, plant faults — each with its expected behaviour."""
+import contextlib
 import json
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -80,79 +82,76 @@ class Harness:
         rclpy.shutdown(context=self.ctx)
 
 
-def test_bad_measurements_latch_the_safe_state_until_cleared(tmp_path):
+@contextlib.contextmanager
+def _motion_node_and_harness(tmp_path, motion_params=None):
+    """A motion node (Set1, C2, lockstep) and a Harness connected to it. Yields a namespace with
+    ``h`` (the harness) and, once the block is left and the node stopped by SIGINT, ``motion``
+    (its process) and ``out`` (its output)."""
     env = ros_env(tmp_path)
     params = tmp_path / "p.yaml"
-    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario": "set1", "high_level": "none",
-                                                                   "low_level": "c2"}}}))
+    data = {"/**": {"ros__parameters": {"scenario": "set1", "high_level": "none", "low_level": "c2"}}}
+    if motion_params:
+        data["hydroexo_motion"] = {"ros__parameters": motion_params}
+    params.write_text(yaml.safe_dump(data))
+    run = SimpleNamespace()
     with Procs() as procs:
-        motion = procs.start(["-m", "hydroexo_control.nodes.motion_node", "--ros-args", "--params-file", str(params)],
-                             env)
-        h = Harness(env)
+        run.motion = procs.start(["-m", "hydroexo_control.nodes.motion_node", "--ros-args", "--params-file",
+                                  str(params)], env)
+        run.h = Harness(env)
         try:
-            h.spin_until(lambda: h.pubs[T.JOINT_STATES].get_subscription_count() >= 1
-                         and h.node.count_publishers(T.VALVE_COMMAND) >= 1)
+            run.h.spin_until(lambda: run.h.pubs[T.JOINT_STATES].get_subscription_count() >= 1
+                             and run.h.node.count_publishers(T.VALVE_COMMAND) >= 1)
             time.sleep(0.5)
-            good = [h.sample(k) for k in range(5)]
-            assert not any(c.safe_state for c in good)
-            bad = h.sample(5, q=[np.nan, 0.3, -0.2])                   # NaN
-            assert bad.safe_state and list(bad.u) == [0.0, 0.0, 0.0]
-            held = [h.sample(k) for k in range(6, 9)]                  # good data, still latched
-            assert all(c.safe_state and list(c.u) == [0.0] * 3 for c in held)
-            h.spin_until(lambda: any(s.name == "hydroexo_motion" and s.level == b"\x02" and "not finite" in s.message
-                                     for s in h.diag))
-            assert "not finite" in h.clear().message
-            assert not h.sample(9).safe_state                          # re-activated
-            cases = [dict(p1=6e7), dict(n_pos=2), dict(q=[-2.2, -0.1, -0.2]), dict(stamp_ns=1)]  # range, length,
-            k = 10                                                                              # workspace, stamp
-            for case in cases:
-                assert not h.sample(k).safe_state
-                assert h.sample(k + 1, **case).safe_state, case
-                h.clear()
-                k += 2
+            yield run
         finally:
-            h.close()
-        motion.send_signal(signal.SIGINT)
-        out, _ = motion.communicate(timeout=20)
-    assert motion.returncode == 0, out  # the node never died
-    assert out.count("FAULT") == 5, out  # each fault logged once (no flood), 1 + 4 cases
-    assert "Traceback" not in out
+            run.h.close()
+        run.motion.send_signal(signal.SIGINT)
+        run.out, _ = run.motion.communicate(timeout=20)
+
+
+def test_bad_measurements_latch_the_safe_state_until_cleared(tmp_path):
+    with _motion_node_and_harness(tmp_path) as run:
+        h = run.h
+        good = [h.sample(k) for k in range(5)]
+        assert not any(c.safe_state for c in good)
+        bad = h.sample(5, q=[np.nan, 0.3, -0.2])                   # NaN
+        assert bad.safe_state and list(bad.u) == [0.0, 0.0, 0.0]
+        held = [h.sample(k) for k in range(6, 9)]                  # good data, still latched
+        assert all(c.safe_state and list(c.u) == [0.0] * 3 for c in held)
+        h.spin_until(lambda: any(s.name == "hydroexo_motion" and s.level == b"\x02" and "not finite" in s.message
+                                 for s in h.diag))
+        assert "not finite" in h.clear().message
+        assert not h.sample(9).safe_state                          # re-activated
+        cases = [dict(p1=6e7), dict(n_pos=2), dict(q=[-2.2, -0.1, -0.2]), dict(stamp_ns=1)]  # range, length,
+        k = 10                                                                              # workspace, stamp
+        for case in cases:
+            assert not h.sample(k).safe_state
+            assert h.sample(k + 1, **case).safe_state, case
+            h.clear()
+            k += 2
+    assert run.motion.returncode == 0, run.out  # the node never died
+    assert run.out.count("FAULT") == 5, run.out  # each fault logged once (no flood), 1 + 4 cases
+    assert "Traceback" not in run.out
 
 
 def test_after_a_short_outage_the_controller_resumes_and_after_a_long_one_it_is_reset(tmp_path):
     """A missing intent puts the motion node in the safe state; when data come back within
     stale_reset_after_s the controller goes on where it stopped, after a longer outage it is reset."""
-    env = ros_env(tmp_path)
-    params = tmp_path / "p.yaml"
-    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario": "set1", "high_level": "none",
-                                                                   "low_level": "c2"}},
-                                      "hydroexo_motion": {"ros__parameters": {"lockstep_intent_timeout_s": 0.05,
-                                                                              "stale_reset_after_s": 2.0}}}))
-    with Procs() as procs:
-        motion = procs.start(["-m", "hydroexo_control.nodes.motion_node", "--ros-args", "--params-file", str(params)],
-                             env)
-        h = Harness(env)
-        try:
-            h.spin_until(lambda: h.pubs[T.JOINT_STATES].get_subscription_count() >= 1
-                         and h.node.count_publishers(T.VALVE_COMMAND) >= 1)
-            time.sleep(0.5)
-            assert not any(h.sample(k).safe_state for k in range(5))
-            assert h.sample(5, intent=False).safe_state          # no intent: safe after 50 ms
-            # while latched, a sample is answered safe at once, then for real once complete
-            h.sample(6)
-            h.spin_until(lambda: not h.commands[6_000_000].safe_state, 10)  # back within 2 s: resumed
-            assert h.sample(7, intent=False).safe_state
-            t0 = time.monotonic()
-            h.spin_until(lambda: time.monotonic() - t0 > 2.5)
-            h.sample(8)
-            h.spin_until(lambda: not h.commands[8_000_000].safe_state, 10)  # back after 2.5 s: reset
-        finally:
-            h.close()
-        motion.send_signal(signal.SIGINT)
-        out, _ = motion.communicate(timeout=20)
-    assert motion.returncode == 0, out
-    resumes = [line for line in out.splitlines() if "data resumed after" in line]
-    assert len(resumes) == 2, out
+    with _motion_node_and_harness(tmp_path, {"lockstep_intent_timeout_s": 0.05, "stale_reset_after_s": 2.0}) as run:
+        h = run.h
+        assert not any(h.sample(k).safe_state for k in range(5))
+        assert h.sample(5, intent=False).safe_state          # no intent: safe after 50 ms
+        # while latched, a sample is answered safe at once, then for real once complete
+        h.sample(6)
+        h.spin_until(lambda: not h.commands[6_000_000].safe_state, 10)  # back within 2 s: resumed
+        assert h.sample(7, intent=False).safe_state
+        t0 = time.monotonic()
+        h.spin_until(lambda: time.monotonic() - t0 > 2.5)
+        h.sample(8)
+        h.spin_until(lambda: not h.commands[8_000_000].safe_state, 10)  # back after 2.5 s: reset
+    assert run.motion.returncode == 0, run.out
+    resumes = [line for line in run.out.splitlines() if "data resumed after" in line]
+    assert len(resumes) == 2, run.out
     assert "controller resumed where it stopped" in resumes[0] and "controller reset" in resumes[1], resumes
 
 

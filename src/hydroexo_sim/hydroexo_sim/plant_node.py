@@ -32,7 +32,8 @@ from hydroexo_control.ros.params import COMMON, read_node_parameters
 from hydroexo_control.ros.run_config import resolve_run
 from hydroexo_control.ros.runtime import run_node
 from hydroexo_control.ros.safety import diagnostics
-from hydroexo_control.ros.wire import Decoder, WireMessage
+from hydroexo_control.ros import wire
+from hydroexo_control.ros.wire import WireMessage
 
 from .plant import PlantFault
 
@@ -71,8 +72,7 @@ class PlantNode(Node):
         self.pub_diag = pub(DiagnosticArray, T.DIAGNOSTICS)
         self.pub_clock = self.create_publisher(ClockMsg, T.CLOCK, 10) if self.run.mode == "lockstep" else None
         # the loop's messages travel as CDR bytes (ros/wire.py): no rclpy message objects per sample
-        self.create_subscription(ValveCommand, T.VALVE_COMMAND, self.on_command, T.QOS, raw=True)
-        self.decode_command = Decoder(ValveCommand)
+        wire.subscribe(self, {T.VALVE_COMMAND: ValveCommand}, lambda _topic, msg: self.on_command(msg), T.QOS)
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.u = np.zeros(3)
         self.u_at = None
@@ -167,10 +167,9 @@ class PlantNode(Node):
             self._truth_wire = WireMessage(plant_truth_msg(ns, x_h, x_e, finished=last))
         self.pub_truth.publish(plant_truth_msg(ns, x_h, x_e, finished=last, msg=self._truth_wire).tobytes())
 
-    def on_command(self, data: bytes):
+    def on_command(self, msg):
+        ns = T.stamp_ns(msg.header)
         try:
-            msg = self.decode_command(data)
-            ns = T.stamp_ns(msg.header)
             u = u_from_valve_command(msg)
         except ValueError as exc:
             self.get_logger().error(f"rejected valve command: {exc}", throttle_duration_sec=1.0)

@@ -32,7 +32,8 @@ from ..ros.run_config import resolve_run
 from ..ros.runtime import run_node
 from ..ros.safety import FaultLatch, diagnostics
 from ..ros.sync import StampSynchronizer
-from ..ros.wire import Decoder, WireMessage
+from ..ros import wire
+from ..ros.wire import WireMessage
 
 
 class IntentNode(Node):
@@ -53,17 +54,10 @@ class IntentNode(Node):
         self._wire = None  # the intent's CDR bytes, refilled in place every sample (ros/wire.py)
         self.create_service(Trigger, "~/clear_fault", self.on_clear)
         self.create_timer(0.5, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.decoders = {T.JOINT_STATES: Decoder(JointState), T.WRENCH: Decoder(WrenchStamped)}
-        for typ, topic in ((JointState, T.JOINT_STATES), (WrenchStamped, T.WRENCH)):
-            self.create_subscription(typ, topic, lambda data, topic=topic: self.on_message(topic, data), T.QOS,
-                                     raw=True)
+        # as CDR bytes (ros/wire.py): no rclpy message objects on the loop's path
+        wire.subscribe(self, {T.JOINT_STATES: JointState, T.WRENCH: WrenchStamped}, self.on_message, T.QOS)
 
-    def on_message(self, topic, data: bytes):
-        try:
-            msg = self.decoders[topic](data)
-        except ValueError as exc:
-            self.get_logger().error(f"dropped an undecodable message on {topic}: {exc}", throttle_duration_sec=1.0)
-            return
+    def on_message(self, topic, msg):
         done = self.sync.add(topic, T.stamp_ns(msg.header), msg)
         if done is None:
             return

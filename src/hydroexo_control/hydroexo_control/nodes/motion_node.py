@@ -37,7 +37,8 @@ from ..ros.run_config import resolve_run
 from ..ros.runtime import run_node
 from ..ros.safety import FaultLatch, diagnostics
 from ..ros.sync import StampSynchronizer
-from ..ros.wire import Decoder, WireMessage
+from ..ros import wire
+from ..ros.wire import WireMessage
 
 SCHEMA = COMMON | {
     "intent_timeout_s": Field("float", "safe state if measurements arrive but no intent for this long [s] "
@@ -74,11 +75,9 @@ class MotionNode(Node):
         self.pub_cmd = self.create_publisher(ValveCommand, T.VALVE_COMMAND, T.QOS_PUB)
         self.pub_state = self.create_publisher(ControllerState, T.CONTROLLER_STATE, T.QOS_PUB)
         self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS_PUB)
-        types = (JointState, ActuatorState, WrenchStamped, MotionIntent)
-        self.decoders = {topic: Decoder(typ) for typ, topic in zip(types, topics)}
-        for typ, topic in zip(types, topics):
-            self.create_subscription(typ, topic, lambda data, topic=topic: self.on_message(topic, data), T.QOS,
-                                     raw=True)
+        # as CDR bytes (ros/wire.py): no rclpy message objects on the loop's path
+        wire.subscribe(self, dict(zip(topics, (JointState, ActuatorState, WrenchStamped, MotionIntent))),
+                       self.on_message, T.QOS)
         self.create_service(Trigger, "~/clear_fault", self.on_clear)
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.timeout = self.p["intent_timeout_s"] if self.run.mode == "realtime" else self.p["lockstep_intent_timeout_s"]
@@ -87,12 +86,7 @@ class MotionNode(Node):
         self.create_timer(0.5, self.publish_diagnostics, clock=self.wall)
 
     # ------------------------------------------------------------------ samples
-    def on_message(self, topic, data: bytes):
-        try:
-            msg = self.decoders[topic](data)
-        except ValueError as exc:
-            self.get_logger().error(f"dropped an undecodable message on {topic}: {exc}", throttle_duration_sec=1.0)
-            return
+    def on_message(self, topic, msg):
         ns = T.stamp_ns(msg.header)
         if self.latch.active and self.latch.kind == "bad":  # answer every new sample at once, whatever arrives
             if topic == T.JOINT_STATES and (self.last_safe_ns is None or ns > self.last_safe_ns):

@@ -34,6 +34,15 @@ def run_node(factory, name: str, args=None) -> int:
     return run_nodes([(factory, name)], args)
 
 
+def _refuse(who: str, exc: Exception, nodes) -> int:
+    """Print why the process cannot run, destroy what was made, exit code 2."""
+    print(f"[{who}] error: {exc}", file=sys.stderr, flush=True)
+    for node in nodes:
+        node.destroy_node()
+    rclpy.try_shutdown()
+    return 2
+
+
 def run_nodes(factories, args=None) -> int:
     """Create every ``(factory, name)`` node in one process and spin them on one executor until a
     signal or, if some of them end the run by themselves (``ends_run``: the plant, the monitor),
@@ -46,11 +55,7 @@ def run_nodes(factories, args=None) -> int:
         try:
             nodes.append(factory())
         except (ConfigError, ValueError) as exc:
-            print(f"[{name}] error: {exc}", file=sys.stderr, flush=True)
-            for node in nodes:
-                node.destroy_node()
-            rclpy.try_shutdown()
-            return 2
+            return _refuse(name, exc, nodes)
     from rclpy.experimental import EventsExecutor
 
     if os.environ.get(RT_PRIORITY_ENV):  # the launcher's --rt-priority, for the control loop's processes
@@ -60,11 +65,7 @@ def run_nodes(factories, args=None) -> int:
             print(f"[{','.join(_HOSTED)}] executor thread at SCHED_FIFO priority {os.environ[RT_PRIORITY_ENV]}",
                   flush=True)
         except (OSError, ValueError) as exc:
-            print(f"[{','.join(_HOSTED)}] error: {exc}", file=sys.stderr, flush=True)
-            for node in nodes:
-                node.destroy_node()
-            rclpy.try_shutdown()
-            return 2
+            return _refuse(",".join(_HOSTED), exc, nodes)
     # Everything built so far (modules, models, compiled kernels) lives as long as the process:
     # move it out of the collector's generations, so a full collection during the run walks only
     # what the run allocates (a pause of milliseconds otherwise, on a 1 kHz loop).

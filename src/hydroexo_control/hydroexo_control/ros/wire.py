@@ -27,7 +27,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["decode", "Decoder", "encode", "WireMessage", "layout"]
+__all__ = ["decode", "Decoder", "encode", "WireMessage", "layout", "subscribe"]
 
 #: rosidl primitive type -> (struct code, size in bytes = CDR alignment)
 _PRIMITIVES = {
@@ -352,3 +352,22 @@ class WireMessage(_Fields):
 
     def tobytes(self) -> bytes:
         return bytes(self.buffer)
+
+
+def subscribe(node, topics: dict, on_message, qos) -> None:
+    """Subscribe ``node`` to every ``topic: msg_class`` of ``topics`` as CDR bytes; each message is
+    decoded (a :class:`Decoder` per topic) and handed to ``on_message(topic, msg)``. A message that
+    does not decode is dropped and logged (at most once a second)."""
+    for topic, msg_class in topics.items():
+        decoder = Decoder(msg_class)
+
+        def callback(data, topic=topic, decoder=decoder):
+            try:
+                msg = decoder(data)
+            except ValueError as exc:
+                node.get_logger().error(f"dropped an undecodable message on {topic}: {exc}",
+                                        throttle_duration_sec=1.0)
+                return
+            on_message(topic, msg)
+
+        node.create_subscription(msg_class, topic, callback, qos, raw=True)
