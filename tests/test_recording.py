@@ -565,8 +565,8 @@ def test_cli_info_recovers_an_unclosed_bag_and_says_so(tmp_path):
 
 def test_a_safe_answer_after_the_real_one_does_not_replace_it_in_the_summary():
     """At the end of a realtime run the motion node's watchdog answers the last sample once more,
-    with the safe command and NaN internals; the monitor keeps the first answer (the one the plant
-    used), so a clean run does not read as non-finite (stable: false)."""
+    with the safe command and NaN internals; the monitor keeps the first answer of every sample (the
+    one the plant applied), so a clean run does not read as non-finite (stable: false)."""
     from types import SimpleNamespace
 
     from rclpy.serialization import serialize_message
@@ -582,7 +582,12 @@ def test_a_safe_answer_after_the_real_one_does_not_replace_it_in_the_summary():
     real_u = serialize_message(C.valve_command_msg(ns, cmd.u, cmd.low_level.saturated, 1))
     safe_u = serialize_message(C.valve_command_msg(ns, np.zeros(3), [False] * 3, 2, safe_state=True))
     real_state = serialize_message(C.controller_state_msg(ns, "c2", cmd))
-    safe_state = serialize_message(C.controller_state_msg(ns, "c2", cmd, fault="measurements stale"))
+    nan = [float("nan")] * 3  # what the motion node's safe() sends
+    st = ControllerState(low_level="c2", fault=True, fault_reason="measurements stale", q_m_hat=nan, qd_m_hat=nan,
+                         tracking_error=nan, observer_velocity=nan, z3=nan, z4=nan, load_force_desired=nan,
+                         theta_q=[float("nan")] * 17, theta_q_observer=[float("nan")] * 17)
+    st.header.stamp = T.to_stamp(ns)
+    safe_state = serialize_message(st)
     raw = {topic: [] for topic in _TYPES}
     raw[T.VALVE_COMMAND] = [real_u, safe_u]
     raw[T.CONTROLLER_STATE] = [real_state, safe_state]
@@ -591,3 +596,12 @@ def test_a_safe_answer_after_the_real_one_does_not_replace_it_in_the_summary():
     MonitorNode.ingest(fake)
     np.testing.assert_array_equal(fake.samples[ns]["u"], cmd.u)
     np.testing.assert_array_equal(fake.samples[ns]["q_ref"], cmd.reference.q)
+    # the other way round (safe at once during a stale latch, then the real one): the safe one counts,
+    # since the plant applied it
+    fake.raw = {topic: [] for topic in _TYPES}
+    fake.raw[T.VALVE_COMMAND] = [safe_u, real_u]
+    fake.raw[T.CONTROLLER_STATE] = [safe_state, real_state]
+    fake.samples = {}
+    MonitorNode.ingest(fake)
+    np.testing.assert_array_equal(fake.samples[ns]["u"], np.zeros(3))
+    assert np.isnan(fake.samples[ns]["q_ref"]).all()

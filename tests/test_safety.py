@@ -136,10 +136,19 @@ def test_bad_measurements_latch_the_safe_state_until_cleared(tmp_path):
 
 def test_after_a_short_outage_the_controller_resumes_and_after_a_long_one_it_is_reset(tmp_path):
     """A missing intent puts the motion node in the safe state; when data come back within
-    stale_reset_after_s the controller goes on where it stopped, after a longer outage it is reset."""
+    stale_reset_after_s the controller goes on where it stopped, after a longer outage, or after
+    clear_fault, it is reset (counted as activations in its diagnostics)."""
+
+    def activations_reach(h, n):  # the motion node's diagnostics, every 0.5 s
+        def seen():
+            vals = [{kv.key: kv.value for kv in st.values} for st in h.diag if st.name == "hydroexo_motion"]
+            return bool(vals) and vals[-1].get("activations") == str(n)
+        h.spin_until(seen, 10)
+
     with _motion_node_and_harness(tmp_path, {"lockstep_intent_timeout_s": 0.05, "stale_reset_after_s": 2.0}) as run:
         h = run.h
         assert not any(h.sample(k).safe_state for k in range(5))
+        activations_reach(h, 1)                              # the first sample activated it
         assert h.sample(5, intent=False).safe_state          # no intent: safe after 50 ms
         # while latched, a sample is answered safe at once, then for real once complete
         h.sample(6)
@@ -149,6 +158,11 @@ def test_after_a_short_outage_the_controller_resumes_and_after_a_long_one_it_is_
         h.spin_until(lambda: time.monotonic() - t0 > 2.5)
         h.sample(8)
         h.spin_until(lambda: not h.commands[8_000_000].safe_state, 10)  # back after 2.5 s: reset
+        activations_reach(h, 2)                              # the short outage did not reset it
+        assert h.sample(9, intent=False).safe_state
+        h.clear()
+        assert not h.sample(10).safe_state                   # cleared: reset, whatever the outage
+        activations_reach(h, 3)
     assert run.motion.returncode == 0, run.out
     resumes = [line for line in run.out.splitlines() if "data resumed after" in line]
     assert len(resumes) == 2, run.out

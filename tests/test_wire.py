@@ -7,6 +7,7 @@ changes. Random messages cover empty and odd-length strings (padding), empty seq
 does not align), NaN, bools and integer limits.
 """
 import struct
+import zlib
 
 import numpy as np
 import pytest
@@ -83,7 +84,7 @@ def _random_msg(cls, rng):
 
 @pytest.mark.parametrize("cls", TYPES, ids=lambda c: c.__name__)
 def test_decode_and_encode_agree_with_rclpy(cls):
-    rng = np.random.default_rng(abs(hash(cls.__name__)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(cls.__name__.encode()))  # the same seed in every run
     for _ in range(60):
         msg = _random_msg(cls, rng)
         assert _plain(decode(serialize_message(msg), cls)) == _plain(msg)
@@ -92,11 +93,14 @@ def test_decode_and_encode_agree_with_rclpy(cls):
 
 @pytest.mark.parametrize("cls", TYPES, ids=lambda c: c.__name__)
 def test_decoder_follows_a_stream_whose_shape_changes(cls):
-    """Runs of messages with one shape (the fast path), then a new shape: every message right."""
-    rng = np.random.default_rng(7)
+    """Runs of messages with one shape (the fast path), then a new shape: every message right,
+    and the layout is walked once per new shape only."""
+    rng = np.random.default_rng(zlib.crc32(cls.__name__.encode()))
     decoder = Decoder(cls)
+    shapes = 0
     for _ in range(8):
         base = _random_msg(cls, rng)
+        shapes += 1
         for _ in range(4):  # same strings and lengths, new numbers
             msg = deserialize_message(serialize_message(base), cls)
             set_stamp(msg, int(rng.integers(0, 2**40)))
@@ -106,6 +110,19 @@ def test_decoder_follows_a_stream_whose_shape_changes(cls):
             got = decoder(serialize_message(msg))
             assert _plain(got) == _plain(msg)
             assert stamp_ns(got.header) == stamp_ns(msg.header)
+        assert decoder.walks <= shapes  # the three other messages of the run took the fast path
+
+
+def test_a_same_length_string_with_other_content_is_read_again():
+    """The fast path compares the strings' bytes, not only their lengths: joint names in another
+    order (same lengths) and another frame id of the same length decode right."""
+    decoder = Decoder(JointState)
+    a = JointState(name=["knee", "hip", "ankle"], position=[1.0, 2.0, 3.0], velocity=[4.0, 5.0, 6.0])
+    b = JointState(name=["hip", "knee", "ankle"], position=[7.0, 8.0, 9.0], velocity=[1.0, 1.0, 1.0])
+    a.header.frame_id, b.header.frame_id = "ab", "cd"
+    for msg in (a, b, a):
+        assert _plain(decoder(serialize_message(msg))) == _plain(msg)
+    assert decoder.walks == 3
 
 
 def test_truncated_data_is_an_error_and_other_encodings_go_to_rclpy():
@@ -126,7 +143,8 @@ def test_nested_message_sequences_decode():
                                   DiagnosticStatus(name="bc")])
     got = decode(serialize_message(arr), DiagnosticArray)
     assert [s.name for s in got.status] == ["a", "bc"] and got.status[0].values[0].value == "v"
-    assert got.status[0].level == 2
+    assert got.status[0].level == b"\x02"  # an octet is bytes, as in rclpy
+    assert _plain(got) == _plain(deserialize_message(encode(arr), DiagnosticArray)) == _plain(arr)
 
 
 def test_wire_messages_filled_by_the_conversions_equal_the_rclpy_messages():
@@ -184,5 +202,18 @@ def test_a_wire_message_keeps_its_strings():
         w.fault_reason = "a fault"
     with pytest.raises(ValueError):
         w.theta_q = np.zeros(5)  # a fixed array of 17
+    with pytest.raises(ValueError):
+        w.theta_q = [1.0]  # numpy would broadcast it to all 17; rclpy refuses it
     with pytest.raises(AttributeError):
         w.no_such_field = 1.0
+
+
+@pytest.mark.parametrize("field,value", [("saturation_count", 3.9), ("saturation_count", -1),
+                                         ("saturation_count", 2**32), ("fault", "no"), ("fault", 1),
+                                         ("tracking_error", 2.0)])
+def test_a_wire_message_refuses_what_rclpy_refuses(field, value):
+    """No silent casts: a float or an out-of-range number into an integer field, a non-bool into a
+    bool field, a scalar into an array (what rclpy's setters refuse with ROS_PYTHON_CHECK_FIELDS)."""
+    w = WireMessage(C.controller_state_msg(0, "c3", _cmd(np.random.default_rng(0), 0.0, True)))
+    with pytest.raises((TypeError, ValueError)):
+        setattr(w, field, value)

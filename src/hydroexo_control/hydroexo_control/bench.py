@@ -4,7 +4,8 @@
    measured inside a real closed-loop run (so inputs are realistic).
 2. Batch: real-time factor of each Set's runs and the wall time of ``experiments --scenario all``.
 3. ROS graph: lockstep throughput (control periods per second); realtime achieved rate,
-   sense-to-actuate latency p50/p99/max, late and missing commands, CPU per node — and, in the same
+   sense-to-actuate latency p50/p99/max, late and missing commands (as fractions of each run:
+   a run that faults is shorter), CPU per process — and, in the same
    run, a bare rclpy ring of as many hops (plant → intent → motion → plant) as a baseline, so the
    graph's overhead is a ratio. Machines here are shared and noisy: medians of repeats.
 
@@ -224,9 +225,21 @@ def _layout_result(lock, rt, ring) -> dict:
         vals = [v for v in vals if isinstance(v, (int, float))]
         return statistics.median(vals) if vals else None
 
+    for r in rt:  # runs that fault are shorter: late and missing commands as fractions of the run
+        t = r["timing"]
+        if t.get("steps"):
+            t["late_fraction"] = (t.get("late") or 0) / t["steps"]
+            t["missing_fraction"] = (t.get("missing") or 0) / t["steps"]
+    cpu = {}
+    for r in rt:
+        for proc, cores in r["cpu_cores_per_node"].items():
+            if isinstance(cores, (int, float)):
+                cpu.setdefault(proc, []).append(cores)
     res = {"lockstep": {"periods_per_s": med(lock, "rate_hz") if lock else None, "repeats": lock or []},
            "realtime": {k: med(rt, k) for k in ("rate_hz", "latency_ms_p50", "latency_ms_p99", "latency_ms_max",
-                                               "late", "missing", "stale_ticks", "steps")},
+                                               "late", "missing", "late_fraction", "missing_fraction",
+                                               "stale_ticks", "steps")}
+           | {"cpu_cores_per_process": {p: statistics.median(v) for p, v in cpu.items()}},
            "realtime_runs": rt,
            "bare_ring_3_hops": {k: med(ring, k, None) for k in ("rate_hz", "loop_ms_p50", "loop_ms_p99", "loop_ms_max")},
            "bare_ring_runs": ring}
@@ -270,11 +283,13 @@ def _table(res: dict) -> str:
         faults = sum(1 for r in g["realtime_runs"] if r.get("plant_fault"))
         lines += [f"  realtime: {rt['rate_hz'] or nan:.0f} Hz, sense-to-actuate p50 {rt['latency_ms_p50'] or nan:.2f} ms, "
                   f"p99 {rt['latency_ms_p99'] or nan:.2f} ms, max {rt['latency_ms_max'] or nan:.2f} ms, "
-                  f"late {rt['late']}, missing {rt['missing']}, runs ending in a plant fault {faults}/{len(g['realtime_runs'])}",
+                  f"late {100 * (rt['late_fraction'] or 0):.1f} %, missing {100 * (rt['missing_fraction'] or 0):.1f} % "
+                  f"of the periods, runs ending in a plant fault {faults}/{len(g['realtime_runs'])}",
                   f"  bare rclpy 3-hop ring, same layout: {ring['rate_hz'] or nan:.0f} Hz, loop p50 "
                   f"{ring['loop_ms_p50'] or nan:.2f} ms, p99 {ring['loop_ms_p99'] or nan:.2f} ms; p99 ratio graph/ring "
                   f"{g['latency_p99_ratio_to_bare_ring'] or nan:.2f}",
-                  "  CPU per process (realtime, first run, cores): " + json.dumps(g["realtime_runs"][0]["cpu_cores_per_node"])]
+                  "  CPU per process (realtime, cores, median of the runs): "
+                  + json.dumps({p: round(c, 2) for p, c in rt["cpu_cores_per_process"].items()})]
     return "\n".join(lines)
 
 

@@ -1,8 +1,9 @@
 """Bare rclpy baseline for the benchmark: a ring of N nodes passing a 3-joint JointState.
 
 Node 0 publishes at 1 kHz from a wall timer and measures the time until the message has gone
-round the ring (N hops); the others forward what they receive. Same QoS, executor and message
-type as the hydroexo graph, and no control code: the hydroexo graph's latency divided by this one
+round the ring (N hops); the others forward what they receive. Same QoS, executor, message type
+and transport (CDR bytes: ``raw=True`` subscriptions, ``publish(bytes)``, ros/wire.py) as the
+hydroexo graph's loop, and no control code: the hydroexo graph's latency divided by this one
 is its overhead. ``python -m hydroexo_control.bench_ring ROLES N SECONDS`` hosts the nodes ROLES
 (comma-separated, e.g. ``1,2``) in this process on one executor, so the ring can be laid out in
 processes exactly like the graph it is compared with; the process with node 0 prints one JSON line.
@@ -22,6 +23,7 @@ from sensor_msgs.msg import JointState
 
 from .realtime import RT_PRIORITY_ENV, set_fifo_priority
 from .ros.topics import QOS
+from .ros.wire import Decoder, WireMessage
 
 
 def main(argv=None) -> int:
@@ -32,20 +34,21 @@ def main(argv=None) -> int:
     lat: list[float] = []
     state = {"k": 0, "t_first": None, "t_last": None, "done": False}
     ex = EventsExecutor()
+    decode = Decoder(JointState)
     nodes, pubs = [], {}
     for role in roles:
         node = rclpy.create_node(f"bench_ring_{role}")
         pubs[role] = pub = node.create_publisher(JointState, f"/bench_ring/hop{(role + 1) % n}", QOS)
 
-        def on_msg(msg, role=role, pub=pub):
+        def on_msg(data, role=role, pub=pub):
             if role != 0:
-                pub.publish(msg)
+                pub.publish(data)  # forward the bytes, as a node of the graph would its own
                 return
-            t = sent.pop(msg.header.stamp.nanosec, None)
+            t = sent.pop(decode(data).header.stamp.nanosec, None)
             if t is not None:
                 lat.append(time.perf_counter() - t)
 
-        node.create_subscription(JointState, f"/bench_ring/hop{role}", on_msg, QOS)
+        node.create_subscription(JointState, f"/bench_ring/hop{role}", on_msg, QOS, raw=True)
         ex.add_node(node)
         nodes.append(node)
     if os.environ.get(RT_PRIORITY_ENV):  # like the graph's processes (ros/runtime.run_nodes)
@@ -59,7 +62,8 @@ def main(argv=None) -> int:
                 print(json.dumps({"error": "ring not connected"}), flush=True)
                 return 1
         time.sleep(1.0)
-        msg = JointState(name=["ankle", "knee", "hip"], position=[0.0] * 3, velocity=[0.0] * 3, effort=[0.0] * 3)
+        msg = WireMessage(JointState(name=["ankle", "knee", "hip"], position=[0.0] * 3, velocity=[0.0] * 3,
+                                     effort=[0.0] * 3))
 
         def tick():
             if state["t_first"] is None:
@@ -71,7 +75,7 @@ def main(argv=None) -> int:
             msg.header.stamp.nanosec = state["k"]
             sent[state["k"]] = time.perf_counter()
             state["t_last"] = time.perf_counter()
-            pub.publish(msg)
+            pub.publish(msg.tobytes())
 
         node.create_timer(1e-3, tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         c0 = time.process_time()

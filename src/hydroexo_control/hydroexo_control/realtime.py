@@ -68,10 +68,9 @@ def wakeup_lateness(seconds: float = 3.0, period_s: float = 1e-3) -> dict:
     """Run a plain ``time.sleep`` loop at 1/``period_s`` for ``seconds``; how late it woke up [ms]."""
     pc = time.perf_counter
     late = []
-    deadline = pc()
-    end = deadline + seconds
-    while deadline < end:
-        deadline += period_s
+    start = pc()
+    for k in range(1, int(round(seconds / period_s)) + 1):  # an index, not a running sum of periods
+        deadline = start + k * period_s
         wait = deadline - pc()
         if wait > 0:
             time.sleep(wait)

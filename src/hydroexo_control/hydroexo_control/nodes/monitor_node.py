@@ -165,14 +165,15 @@ class MonitorNode(Node):
             elif topic == T.WRENCH:
                 slot["f"] = np.array([msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z])
             elif topic == T.VALVE_COMMAND:
-                if "u" in slot and msg.safe_state:
-                    continue  # a safe answer after the real one (the stale watchdog at the end of a run)
+                if "u" in slot:
+                    continue  # the first answer is the one the plant applied (a later one is the
+                    # stale watchdog's safe answer at the end of a run, or a real one after a safe one)
                 slot["u"] = np.array(msg.u)
             elif topic == T.MOTION_INTENT:
                 slot["x_m"], slot["theta_f"] = np.array(msg.x_m), np.array(msg.theta_f)
             elif topic == T.CONTROLLER_STATE:
-                if "q_ref" in slot and msg.fault:
-                    continue  # as for the command: the sample was answered already
+                if "q_ref" in slot:
+                    continue  # as for the command: the first answer
                 slot["q_ref"], slot["theta_q"], slot["theta_o"] = (np.array(msg.q_m_hat), np.array(msg.theta_q),
                                                                   np.array(msg.theta_q_observer))
                 self.saturation_count = msg.saturation_count

@@ -60,6 +60,7 @@ class MotionNode(Node):
         self.motion = MotionController(self.run.spec.low_level, self.run.nominal, self.run.gains)
         self.finished, self.exit_code = False, 0
         self.active = False
+        self.activations = 0  # controller resets: the first activation, and one after each clear or long outage
         self.sequence = 0
         self.safe_commands = 0
         self.stale_recoveries = 0
@@ -119,15 +120,15 @@ class MotionNode(Node):
             outage = time.monotonic() - self.stale_since
             # a reset after a dropout of a few ms (nominal estimates, observer re-initialised) was
             # itself the disturbance that took a chamber past P_s in realtime runs
-            reset = outage > self.p["stale_reset_after_s"]
+            self.active = self.active and outage <= self.p["stale_reset_after_s"]
             self.get_logger().warning(f"data resumed after {outage * 1e3:.1f} ms: leaving the safe state, "
-                                      + ("controller reset" if reset else "controller resumed where it stopped"))
+                                      + ("controller resumed where it stopped" if self.active else "controller reset"))
             self.latch.clear()
             self.stale_recoveries += 1
-            self.active = self.active and not reset
         if not self.active:  # activate: differentiator at q_m(0), observer at q(0), estimates nominal
             self.motion.reset(meas, q_m)
             self.active = True
+            self.activations += 1
         cmd = self.motion.update(meas.t, meas, q_m)
         low = self.motion.low_level
         self.sequence += 1
@@ -182,6 +183,7 @@ class MotionNode(Node):
 
     def on_clear(self, _request, response):
         old = self.latch.clear()
+        self.active = False  # a cleared fault, of either kind: the controller starts again
         self.sync = StampSynchronizer(self.sync.topics)  # start from fresh samples
         self.waiting = {}
         response.success = True
@@ -192,7 +194,8 @@ class MotionNode(Node):
     def publish_diagnostics(self):
         level = DiagnosticStatus.ERROR if self.latch.active else DiagnosticStatus.OK
         values = {"low_level": self.motion.kind, "commands": self.published, "safe_commands": self.safe_commands,
-                  "faults": self.latch.count, "stale_recoveries": self.stale_recoveries, "saturation_count": getattr(self.motion.low_level, "saturation_count", 0)}
+                  "faults": self.latch.count, "stale_recoveries": self.stale_recoveries,
+                  "activations": self.activations, "saturation_count": getattr(self.motion.low_level, "saturation_count", 0)}
         self.pub_diag.publish(diagnostics(self.get_clock().now().to_msg(), "hydroexo_motion", "controller", level,
                                           self.latch.reason or "ok", values))
 

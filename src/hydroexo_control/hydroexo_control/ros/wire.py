@@ -33,7 +33,7 @@ __all__ = ["decode", "Decoder", "encode", "WireMessage", "layout", "subscribe"]
 _PRIMITIVES = {
     "double": ("d", 8), "float": ("f", 4), "int64": ("q", 8), "uint64": ("Q", 8), "int32": ("i", 4),
     "uint32": ("I", 4), "int16": ("h", 2), "uint16": ("H", 2), "int8": ("b", 1), "uint8": ("B", 1),
-    "octet": ("B", 1), "char": ("B", 1), "boolean": ("?", 1),
+    "octet": ("B", 1), "boolean": ("?", 1),
 }
 _CDR_LE = b"\x00\x01"  # encapsulation id of plain little-endian CDR
 _U32 = struct.Struct("<I")
@@ -42,15 +42,15 @@ _ARRAY = re.compile(r"^(.+)\[(\d+)\]$")
 
 
 class _Field:
-    """One field of a layout. ``kind``: 'prim' | 'string' | 'msg'; ``count``: None (scalar),
-    an int (fixed array) or -1 (sequence)."""
+    """One field of a layout. ``kind``: 'prim' | 'octet' (a single byte, ``bytes`` in rclpy) |
+    'string' | 'msg'; ``count``: None (scalar), an int (fixed array) or -1 (sequence)."""
 
     __slots__ = ("name", "kind", "code", "size", "dtype", "count", "sub", "unpack")
 
     def __init__(self, name, kind, count, code="", size=0, sub=None):
         self.name, self.kind, self.count, self.code, self.size, self.sub = name, kind, count, code, size, sub
-        self.dtype = np.dtype("<" + code) if kind == "prim" else None
-        self.unpack = struct.Struct("<" + code).unpack_from if kind == "prim" else None
+        self.dtype = np.dtype("<" + code) if kind in ("prim", "octet") else None
+        self.unpack = struct.Struct("<" + code).unpack_from if kind in ("prim", "octet") else None
 
 
 @lru_cache(maxsize=None)
@@ -66,9 +66,11 @@ def layout(msg_class) -> tuple[_Field, ...]:
             m = _ARRAY.match(typ)
             if m:
                 typ, count = m.group(1), int(m.group(2))
+        if typ == "octet" and count is not None:
+            raise TypeError(f"{msg_class.__name__}.{name}: arrays of octet are not supported by hydroexo's CDR codec")
         if typ in _PRIMITIVES:
             code, size = _PRIMITIVES[typ]
-            fields.append(_Field(name, "prim", count, code, size))
+            fields.append(_Field(name, "octet" if typ == "octet" else "prim", count, code, size))
         elif typ == "string" or typ.startswith("string<"):
             fields.append(_Field(name, "string", count))
         elif "/" in typ:
@@ -112,18 +114,26 @@ class Decoder:
     def __init__(self, msg_class):
         self.msg_class = msg_class
         self._shape = None
+        self.walks = 0  # messages that were not of the kept shape (the first one included)
+        # a type with arrays of messages has no fixed shape worth keeping: plain decode()
+        self._fixed = not _has_message_arrays(layout(msg_class))
 
     def __call__(self, data: bytes):
         shape = self._shape
         if shape is None or data[:2] != _CDR_LE or len(data) < shape.size or \
                 [data[s] for s in shape.slices] != shape.expected:
-            if data[:2] != _CDR_LE:
+            self.walks += 1
+            if data[:2] != _CDR_LE or not self._fixed:
                 return decode(data, self.msg_class)
             try:
                 shape = self._shape = _Shape(layout(self.msg_class), data)
             except struct.error as exc:
                 raise ValueError(f"truncated {self.msg_class.__name__}: {exc}") from None
         return shape.build(data)
+
+
+def _has_message_arrays(fields) -> bool:
+    return any(f.kind == "msg" and (f.count is not None or _has_message_arrays(layout(f.sub))) for f in fields)
 
 
 class _Shape:
@@ -152,7 +162,9 @@ class _Shape:
             elif path in self.numbers:
                 pos, dtype, count, unpack = self.numbers[path]
                 key = f"_{len(env)}"
-                if count is None:
+                if unpack == "octet":
+                    parts.append(f"{name}=data[{pos}:{pos + 1}]")
+                elif count is None:
                     env[key] = unpack
                     parts.append(f"{name}={key}(data, {pos})[0]")
                 else:
@@ -191,6 +203,12 @@ def _read_field(f, data, pos, shape, prefix):
         if shape is not None:
             shape.regions.append((pos, pos + 4))
         pos += 4
+    if f.kind == "octet":  # scalar only (layout refuses arrays); rclpy gives bytes of length 1
+        if pos + 1 > len(data):
+            raise struct.error(f"octet at {pos} past the end ({len(data)})")
+        if shape is not None:
+            shape.numbers[prefix + f.name] = (pos, f.dtype, None, "octet")
+        return data[pos:pos + 1], pos + 1
     if f.kind == "prim":
         if count is None:
             pos = _align(pos, f.size)
@@ -255,7 +273,9 @@ def _write_msg(fields, msg, buf):
             buf += _U32.pack(count)
         elif count is not None and len(value) != count:
             raise ValueError(f"{f.name}: {len(value)} elements for a fixed array of {count}")
-        if f.kind == "prim":
+        if f.kind == "octet":
+            buf += bytes(value) if isinstance(value, (bytes, bytearray)) else struct.pack("<B", value)
+        elif f.kind == "prim":
             if count is None:
                 _pad(buf, f.size)
                 buf += struct.pack("<" + f.code, value)
@@ -282,9 +302,10 @@ class _Fields:
     """Attribute access to one (nested) message of a :class:`WireMessage`: numbers are written
     into its bytes; strings can only be set to the value they already have."""
 
-    __slots__ = ("_views", "_strings", "_children")
+    __slots__ = ("_views", "_strings", "_children", "_checks")
 
     def __init__(self, views: dict, strings: dict, children: dict):
+        object.__setattr__(self, "_checks", {})  # field -> value test, made on first use
         object.__setattr__(self, "_views", views)
         object.__setattr__(self, "_strings", strings)
         object.__setattr__(self, "_children", children)
@@ -292,6 +313,16 @@ class _Fields:
     def __setattr__(self, name, value):
         view = self._views.get(name)
         if view is not None:
+            if isinstance(value, bytes) and len(value) == 1:  # an octet, as rclpy holds it
+                value = value[0]
+            # what rclpy's setters refuse is refused here too: no broadcasting of a short value, no
+            # silent cast of a float or an out-of-range number into an integer or bool field
+            check = self._checks.get(name)
+            if check is None:
+                check = self._checks[name] = _value_check(view.dtype, view.shape)
+            if not check(value):
+                raise (TypeError if view.dtype.kind != "f" else ValueError)(
+                    f"{name}: {value!r} does not fit a {view.dtype} field of shape {view.shape}")
             view[...] = value
         elif name in self._strings:
             now = self._strings[name]
@@ -305,6 +336,29 @@ class _Fields:
             if name in table:
                 return table[name]
         raise AttributeError(name)
+
+
+_BOOLS = (bool, np.bool_)
+
+
+def _value_check(dtype: np.dtype, shape: tuple):
+    """A fast test of a value for a field of ``dtype`` and ``shape`` (a few hundred ns)."""
+    if dtype.kind == "f":
+        if not shape:
+            return lambda v: not hasattr(v, "__len__")
+        n = shape[0]  # a value of the right length and the wrong depth numpy refuses itself
+        return lambda v: hasattr(v, "__len__") and len(v) == n
+    if dtype.kind == "b":
+        if not shape:
+            return lambda v: type(v) in _BOOLS
+        n = shape[0]
+        return lambda v: hasattr(v, "__len__") and len(v) == n and all(type(x) in _BOOLS for x in v)
+    lo, hi = int(np.iinfo(dtype).min), int(np.iinfo(dtype).max)
+    if not shape:
+        return lambda v: (type(v) is int or isinstance(v, np.integer)) and lo <= v <= hi
+    n = shape[0]
+    return lambda v: (hasattr(v, "__len__") and len(v) == n
+                      and all((type(x) is int or isinstance(x, np.integer)) and lo <= x <= hi for x in v))
 
 
 class WireMessage(_Fields):
