@@ -563,13 +563,13 @@ def test_cli_info_recovers_an_unclosed_bag_and_says_so(tmp_path):
     assert again.returncode == 0 and "not closed cleanly" not in again.stderr
 
 
-def test_a_safe_answer_after_the_real_one_does_not_replace_it_in_the_summary():
-    """At the end of a realtime run the motion node's watchdog answers the last sample once more,
-    with the safe command and NaN internals; the monitor keeps the first answer of every sample (the
-    one the plant applied), so a clean run does not read as non-finite (stable: false)."""
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_the_summary_keeps_the_answer_the_plant_applied(mode):
+    """A sample answered twice keeps the answer the plant applied. Real then safe (the end-of-run
+    watchdog, NaN internals): the real one in both modes, so a clean run does not read as
+    non-finite. Safe then real (a stale-data fault): lockstep steps on the first, the safe one;
+    realtime takes the newest command at its next tick, the real one."""
     from types import SimpleNamespace
-
-    from rclpy.serialization import serialize_message
 
     from hydroexo_control.nodes.monitor_node import _TYPES, MonitorNode
     from hydroexo_control.ros import conversions as C
@@ -588,20 +588,22 @@ def test_a_safe_answer_after_the_real_one_does_not_replace_it_in_the_summary():
                          theta_q=[float("nan")] * 17, theta_q_observer=[float("nan")] * 17)
     st.header.stamp = T.to_stamp(ns)
     safe_state = serialize_message(st)
-    raw = {topic: [] for topic in _TYPES}
-    raw[T.VALVE_COMMAND] = [real_u, safe_u]
-    raw[T.CONTROLLER_STATE] = [real_state, safe_state]
-    fake = SimpleNamespace(raw=raw, samples={}, saturation_count=0,
-                           decoders={t: Decoder(c) for t, c in _TYPES.items() if t != T.DIAGNOSTICS})
-    MonitorNode.ingest(fake)
-    np.testing.assert_array_equal(fake.samples[ns]["u"], cmd.u)
-    np.testing.assert_array_equal(fake.samples[ns]["q_ref"], cmd.reference.q)
-    # the other way round (safe at once during a stale latch, then the real one): the safe one counts,
-    # since the plant applied it
-    fake.raw = {topic: [] for topic in _TYPES}
-    fake.raw[T.VALVE_COMMAND] = [safe_u, real_u]
-    fake.raw[T.CONTROLLER_STATE] = [safe_state, real_state]
-    fake.samples = {}
-    MonitorNode.ingest(fake)
-    np.testing.assert_array_equal(fake.samples[ns]["u"], np.zeros(3))
-    assert np.isnan(fake.samples[ns]["q_ref"]).all()
+
+    def ingest(commands, states):
+        raw = {topic: [] for topic in _TYPES}
+        raw[T.VALVE_COMMAND], raw[T.CONTROLLER_STATE] = commands, states
+        fake = SimpleNamespace(raw=raw, samples={}, saturation_count=0, run=SimpleNamespace(mode=mode),
+                               decoders={t: Decoder(c) for t, c in _TYPES.items() if t != T.DIAGNOSTICS})
+        MonitorNode.ingest(fake)
+        return fake.samples[ns]
+
+    slot = ingest([real_u, safe_u], [real_state, safe_state])
+    np.testing.assert_array_equal(slot["u"], cmd.u)
+    np.testing.assert_array_equal(slot["q_ref"], cmd.reference.q)
+    slot = ingest([safe_u, real_u], [safe_state, real_state])
+    if mode == "lockstep":
+        np.testing.assert_array_equal(slot["u"], np.zeros(3))
+        assert np.isnan(slot["q_ref"]).all()
+    else:
+        np.testing.assert_array_equal(slot["u"], cmd.u)
+        np.testing.assert_array_equal(slot["q_ref"], cmd.reference.q)

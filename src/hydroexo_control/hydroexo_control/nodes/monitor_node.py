@@ -155,6 +155,12 @@ class MonitorNode(Node):
     def ingest(self):
         """Decode the buffered messages into per-stamp samples."""
         raw, self.raw = self.raw, {topic: [] for topic in _TYPES}
+        # A sample may be answered twice: during a stale-data fault the motion node answers safe at
+        # once and for real when the sample is complete; after a realtime run its watchdog answers
+        # the last sample safe once more. Keep the answer the plant applied: in lockstep the first
+        # (it steps on it), in realtime the latest non-safe one (each tick takes the newest command;
+        # the end-of-run answer comes after the last tick).
+        lockstep = self.run.mode == "lockstep"
         for topic, data in ((topic, data) for topic, items in raw.items() for data in items):
             msg = self.decoders[topic](data)
             slot = self.samples.setdefault(T.stamp_ns(msg.header), {})
@@ -165,15 +171,14 @@ class MonitorNode(Node):
             elif topic == T.WRENCH:
                 slot["f"] = np.array([msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z])
             elif topic == T.VALVE_COMMAND:
-                if "u" in slot:
-                    continue  # the first answer is the one the plant applied (a later one is the
-                    # stale watchdog's safe answer at the end of a run, or a real one after a safe one)
+                if "u" in slot and (lockstep or msg.safe_state):
+                    continue  # keep the answer the plant applied (see above)
                 slot["u"] = np.array(msg.u)
             elif topic == T.MOTION_INTENT:
                 slot["x_m"], slot["theta_f"] = np.array(msg.x_m), np.array(msg.theta_f)
             elif topic == T.CONTROLLER_STATE:
-                if "q_ref" in slot:
-                    continue  # as for the command: the first answer
+                if "q_ref" in slot and (lockstep or msg.fault):
+                    continue  # as for the command
                 slot["q_ref"], slot["theta_q"], slot["theta_o"] = (np.array(msg.q_m_hat), np.array(msg.theta_q),
                                                                   np.array(msg.theta_q_observer))
                 self.saturation_count = msg.saturation_count
