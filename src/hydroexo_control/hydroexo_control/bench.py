@@ -29,7 +29,8 @@ import numpy as np
 
 from .experiments import RunSpec, load_scenario
 from .experiments.runner import build_rig, scenario_gains
-from .realtime import set_fifo_priority
+from .nodes.compose import COMPONENTS, LOOP
+from .realtime import fifo_priority
 
 __all__ = ["main", "tick_times", "batch", "ros_graph"]
 
@@ -106,7 +107,7 @@ def _env(tmp: Path) -> dict:
 
 
 #: the bare ring's nodes stand for the critical path plant -> intent -> motion -> plant
-_RING_ROLE = {"hydroexo_plant": 0, "hydroexo_intent": 1, "hydroexo_motion": 2}
+_RING_ROLE = {COMPONENTS[c][2]: role for role, c in enumerate(LOOP)}
 
 
 def ring_layout(layout: str) -> list[str]:
@@ -127,11 +128,8 @@ def realtime_permitted() -> bool:
     from .realtime import CpuWakeupLatency
 
     try:
-        CpuWakeupLatency(0).close()
-        before = os.sched_getscheduler(0)
-        set_fifo_priority(1)
-        os.sched_setscheduler(0, before, os.sched_param(0))
-        return True
+        with CpuWakeupLatency(0), fifo_priority(1):
+            return True
     except OSError:
         return False
 
@@ -143,13 +141,8 @@ def platform_probe(seconds: float, tuned: bool) -> dict:
 
     if not tuned:
         return wakeup_lateness(seconds)
-    before = os.sched_getscheduler(0)
-    with CpuWakeupLatency(TUNED["cpu_wakeup_latency_us"]):
-        set_fifo_priority(TUNED["rt_priority"])
-        try:
-            return wakeup_lateness(seconds)
-        finally:
-            os.sched_setscheduler(0, before, os.sched_param(0))
+    with CpuWakeupLatency(TUNED["cpu_wakeup_latency_us"]), fifo_priority(TUNED["rt_priority"]):
+        return wakeup_lateness(seconds)
 
 
 def _bringup(tmp: Path, name: str, args, env) -> dict:

@@ -24,7 +24,7 @@ from pathlib import Path
 import yaml
 
 from .config import ConfigError, config_path, load_yaml
-from .nodes.compose import COMPONENTS
+from .nodes.compose import COMPONENTS, LOOP
 from .realtime import RT_PRIORITY_ENV, CpuWakeupLatency
 
 __all__ = ["main", "NODES", "LAYOUTS"]
@@ -56,7 +56,7 @@ LAYOUTS = {
 }
 DEFAULT_LAYOUT = "single"
 #: the nodes on the control loop's path (what --rt-priority raises)
-_LOOP_NODES = {"hydroexo_plant", "hydroexo_intent", "hydroexo_motion"}
+_LOOP_NODES = {COMPONENTS[c][2] for c in LOOP}
 
 
 class GraphError(RuntimeError):

@@ -16,11 +16,12 @@ silently. :func:`wakeup_lateness` measures the machine itself with no ROS at all
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import struct
 import time
 
-__all__ = ["CpuWakeupLatency", "set_fifo_priority", "wakeup_lateness", "RT_PRIORITY_ENV"]
+__all__ = ["CpuWakeupLatency", "set_fifo_priority", "fifo_priority", "wakeup_lateness", "RT_PRIORITY_ENV"]
 
 #: environment variable the launcher sets for the processes of the control loop (see runtime.run_nodes)
 RT_PRIORITY_ENV = "HYDROEXO_RT_PRIORITY"
@@ -62,6 +63,17 @@ def set_fifo_priority(priority: int) -> None:
     except OSError as exc:
         raise OSError(f"cannot set SCHED_FIFO priority {priority}: {exc.strerror} (needs root or CAP_SYS_NICE)") \
             from None
+
+
+@contextlib.contextmanager
+def fifo_priority(priority: int):
+    """SCHED_FIFO at ``priority`` for the calling thread inside the block, its former policy after."""
+    before = os.sched_getscheduler(0)
+    set_fifo_priority(priority)
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, before, os.sched_param(0))
 
 
 def wakeup_lateness(seconds: float = 3.0, period_s: float = 1e-3) -> dict:

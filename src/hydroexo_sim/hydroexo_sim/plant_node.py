@@ -187,8 +187,7 @@ class PlantNode(Node):
             return
         if ns != self.pending_ns or self.finished:
             return  # an old or duplicate answer
-        self.flush_truth()
-        self.step(u)
+        self.step(u)  # (step sends the pending truth first)
 
     def step(self, u):
         self.flush_truth()

@@ -19,6 +19,8 @@ COMPONENTS = {
     "intent": ("hydroexo_control.nodes.intent_node", "IntentNode", "hydroexo_intent"),
     "plant": ("hydroexo_sim.plant_node", "PlantNode", "hydroexo_plant"),
 }
+#: the control loop's critical path, in order: plant -> intent -> motion -> plant
+LOOP = ("plant", "intent", "motion")
 
 
 def main(argv=None) -> int:

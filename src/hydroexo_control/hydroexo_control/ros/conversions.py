@@ -23,8 +23,8 @@ def _arr(values, name: str, n: int = 3) -> np.ndarray:
 def measurement_msgs(ns: int, meas: Measurements, torque, load_force, displacement, out=None):
     """(JointState, ActuatorState, WrenchStamped) of one sample, all stamped ``ns``.
 
-    ``out``: a tuple returned by an earlier call, filled in place and returned (a publisher that
-    sends one sample at a time may reuse its messages: rclpy serializes on publish).
+    ``out``: three messages of these types — a tuple returned by an earlier call, or
+    ``ros.wire.WireMessage``s made from one — filled in place and returned.
     """
     if out is None:
         js, act, wr = JointState(), ActuatorState(), WrenchStamped()
