@@ -44,11 +44,23 @@ valves:
   flow_gain_1_m3_per_s_sqrtPa_V: [1.0e-8, 1.0e-8, 1.0e-8]   # k_q1
   flow_gain_2_m3_per_s_sqrtPa_V: [1.0e-8, 1.0e-8, 1.0e-8]   # k_q2
   input_limit_V: 10.0
+  # The plant's valve law (MODEL.md §4). orifice: each metering edge passes k·u·sgn(ΔP)·sqrt|ΔP|,
+  # so the flow follows the pressure drop and reverses past P_s or P_r, as a real valve's does;
+  # identical to eq. (1) while P_r <= P <= P_s. paper_eq1: eq. (1) as written (sqrt|ΔP| with the
+  # sign of u, which keeps pumping a chamber past supply), without relief or check valves; for
+  # comparison. The controllers' design model is (1) and (6) either way.
+  flow_law: orifice
 
 hydraulics:
   supply_pressure_Pa: 5.0e+7
   tank_pressure_Pa: 1.0e+5    # ours
   bulk_modulus_Pa: 8.7e+7
+  pressure_sensor_max_Pa: 6.0e+7   # full scale of the chamber pressure sensors (ours): above = sensor fault
+  relief_valve:               # one per chamber, to tank (ours, MODEL.md §4; flow_law orifice only)
+    crack_pressure_Pa: 5.25e+7          # P_crack = 1.05 P_s
+    flow_coefficient_m3_per_s_Pa: 1.0e-10   # Q = k_rv·max(0, P − P_crack)
+  check_valve:                # anti-cavitation, one per chamber, from tank (ours; flow_law orifice only)
+    flow_coefficient_m3_per_s_Pa: 1.0e-10   # Q = k_cv·max(0, P_r − P)
 
 shank_load:                   # a point load carried on the shank (Set4: 2.72 kg at L_Gs)
   mass_kg: 0.0

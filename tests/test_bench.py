@@ -11,7 +11,10 @@ def test_quick_bench_reports_every_quantity(tmp_path, capsys):
     assert set(res["tick"]) == {"FDRC", "FARC", "C1", "C2", "C3", "differentiator", "plant_step"}
     for v in res["tick"].values():
         assert v["median_us"] > 0 and v["p99_us"] >= v["median_us"] and v["n"] == 300
-    assert len(res["batch"]["runs"]) == 10 and res["batch"]["all_sets_wall_s"] > 0
+    from hydroexo_control.experiments import load_scenario
+
+    n_runs = sum(len(load_scenario(n).runs) for n in ("set1", "set2", "set3", "set4"))
+    assert len(res["batch"]["runs"]) == n_runs and res["batch"]["all_sets_wall_s"] > 0
     assert all(r["realtime_factor"] > 0 for r in res["batch"]["runs"].values())
     from hydroexo_control.bringup import DEFAULT_LAYOUT
 

@@ -51,11 +51,71 @@ def test_closed_loop_result_does_not_depend_on_the_plant_step():
     np.testing.assert_allclose(a["u"], b["u"], atol=1e-8)
 
 
-def test_pressure_fault_ends_a_run_as_unstable_with_the_cause():
+def test_set3_farc_c1_runs_on_where_eq1_would_have_pumped_past_supply():
+    """The run the paper's literal (1) plus a pressure fault stopped at 4.8 s (knee P2 > P_s) goes on:
+    the orifice law lets the rod chamber's flow reverse; the excursion is reported, not fatal."""
     sc = load_scenario("set3").with_duration(6.0)
     m = simulate(sc, RunSpec("FARC+C1", "farc", "c1")).metrics
-    assert not m["stable"] and "P2 of joint 1" in m["fault"]
+    assert m["stable"] and m["duration_s"] == pytest.approx(6.0)
+    h = m["hydraulics"]
+    assert h["per_chamber"]["knee"]["chamber2"]["p_max_Pa"] > h["supply_pressure_Pa"]
+    assert h["per_chamber"]["knee"]["chamber2"]["time_above_supply_s"] > 0.0
+    assert h["max_pressure_Pa"] < h["relief_crack_pressure_Pa"]
+
+
+LIVELY = """name: lively
+description: a squat beyond the actuators' reach (amplitude 0.3 rad at 0.5 Hz, torque disturbance)
+duration_s: 3.0
+reference: intent
+trajectory: {amplitude_rad: [0.3, 0.3, 0.3], angular_frequency_rad_per_s: 3.14159}
+disturbances: {d2: {offset: [2.0, -3.0, 2.0], amplitude: [3.0, 3.0, 3.0], frequency_hz: 1.3}}
+runs: [{label: FARC+C2, high_level: farc, low_level: c2}]
+"""
+
+
+def test_a_plant_fault_ends_a_run_as_unstable_with_a_one_line_cause(tmp_path):
+    f = tmp_path / "lively.yaml"
+    f.write_text(LIVELY)
+    sc = load_scenario(f)
+    m = simulate(sc, sc.runs[0]).metrics
+    assert not m["stable"] and m["duration_s"] < 3.0
+    assert m["fault"].startswith("plant fault at t = ") and "\n" not in m["fault"] and len(m["fault"]) < 120
+    assert set(m["fault_state"]) == {"q", "qd", "p1", "p2"}  # the full state stays in metrics.json
     assert m["force_rms_last_period"] == [None, None, None]
+
+
+@pytest.mark.slow
+def test_every_run_of_set1_to_set4_goes_its_full_length(tmp_path):
+    """The issue's acceptance: `experiments --scenario all` with no plant fault, every run 20 s."""
+    from hydroexo_control.experiments.__main__ import run_scenarios
+
+    written = run_scenarios([load_scenario(n) for n in ("set1", "set2", "set3", "set4")], tmp_path, jobs=2,
+                            plots=False)
+    runs = [r for m in written for r in m["runs"]]
+    assert len(runs) == 12
+    for r in runs:
+        assert r["stable"] and r["fault"] is None and r["duration_s"] == pytest.approx(20.0), r["label"]
+        assert r["hydraulics"]["max_pressure_Pa"] < r["hydraulics"]["relief_crack_pressure_Pa"]
+
+
+@pytest.mark.slow
+def test_halving_the_plant_step_barely_changes_a_20s_run_that_opens_a_relief_valve(model):
+    """Set3 FARC+C2 for 20 s on a machine whose relief valves crack at P_s (the knee's rod chamber
+    passes it at 17.85 s): RK4 with 4 and with 8 steps per period agree to the bounds stated in the
+    README (measured: 2e-11 rad, 1e-8 P_s, 3e-8 of the relief volume)."""
+    relieved = type(model)(dataclasses.replace(model.params, P_crack=model.params.Ps))
+    sc = load_scenario("set3")
+    spec = RunSpec("FARC+C2", "farc", "c2")
+    a = simulate(sc, spec, nominal=relieved)
+    b = simulate(dataclasses.replace(sc, substeps=8), spec, nominal=relieved)
+    ha, hb = a.metrics["hydraulics"], b.metrics["hydraulics"]
+    assert ha["relief_openings"] >= 1 and hb["relief_openings"] == ha["relief_openings"]
+    assert a.metrics["duration_s"] == b.metrics["duration_s"] == pytest.approx(20.0)
+    np.testing.assert_allclose(a.series["q"], b.series["q"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.series["p2"], b.series["p2"], rtol=0, atol=1e-6 * model.params.Ps)
+    np.testing.assert_allclose(a.series["f"], b.series["f"], rtol=0, atol=1e-6)
+    assert hb["relief_volume_m3"] == pytest.approx(ha["relief_volume_m3"], rel=1e-5)
+    assert hb["relief_open_s"] == pytest.approx(ha["relief_open_s"], abs=2e-3)
 
 
 def test_experiments_cli_writes_the_metrics_schema(tmp_path, capsys):

@@ -83,9 +83,8 @@ def test_valve_command_saturates(model):
 
 
 @pytest.mark.parametrize("field,index,value,cause", [
-    ("p1", 0, 6.0e7, "P1 of joint 0"),
-    ("p2", 2, -1.0, "P2 of joint 2"),
     ("q", 1, -0.1, "knee angle"),
+    ("q", 1, 3.2, "knee angle"),
     ("qd", 0, math.nan, "not finite"),
 ])
 def test_non_physical_state_is_a_fault(model, field, index, value, cause):
@@ -106,13 +105,16 @@ def test_chamber_volume_fault(model):
         plant.reset(JointSinusoid()(0.0))
 
 
-def test_pressure_leaving_range_during_run_is_reported(model):
-    """Full valve opening drives a chamber to supply pressure and beyond: the plant stops with a fault."""
+def test_a_runaway_valve_ends_in_a_workspace_fault_with_a_one_line_cause(model):
+    """The ankle's valve held fully open, open loop: the leg collapses until the knee leaves (0, π);
+    the plant stops there. The message is one line; the state is in .state and .details()."""
     plant = make_plant(model)
     with pytest.raises(PlantFault) as err:
         for _ in range(5000):
             plant.step(np.array([10.0, 0.0, 0.0]))
-    assert err.value.cause and plant.fault is err.value
+    assert "knee angle" in err.value.cause and plant.fault is err.value
+    assert str(err.value).startswith("plant fault at t = ") and "q=" not in str(err.value) and len(str(err.value)) < 120
+    assert "q=" in err.value.details() and set(err.value.state) == {"q", "qd", "p1", "p2"}
 
 
 def test_bad_command_is_a_fault(model):
@@ -137,8 +139,9 @@ def test_human_motion_samples_are_the_model_contact_poses(model):
 
 
 def test_the_steps_compiled_state_test_accepts_exactly_what_check_accepts(model):
-    """After a step, _check runs only if the compiled test (_physical) fails: both must agree,
-    on the bounds (P = 0, P = P_s allowed) and off them, for V2 ≤ 0 too."""
+    """After a step, _check runs only if the compiled test (_physical) fails: both must agree, on
+    the workspace bounds and off them, for V2 ≤ 0 too; pressures outside [0, P_s] pass both
+    (MODEL.md §4: reported, not a fault)."""
     import casadi as ca
 
     from hydroexo_control.model import equations as eq

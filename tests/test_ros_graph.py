@@ -55,6 +55,53 @@ def test_lockstep_run_equals_the_batch_runner(tmp_path, scenario, high, low, dur
         assert not alive(p["pid"]), name
 
 
+RELIEF_SCENARIO = """name: relief
+description: a livelier squat with a small torque disturbance, on relief valves that crack at P_s
+duration_s: 1.5
+reference: intent
+trajectory: {amplitude_rad: [0.25, 0.25, 0.25], angular_frequency_rad_per_s: 2.3}
+disturbances: {d2: {offset: [2.0, -3.0, 2.0], amplitude: [3.0, 3.0, 3.0], frequency_hz: 1.3}}
+runs: [{label: FARC+C2, high_level: farc, low_level: c2}]
+"""
+
+
+def test_lockstep_equals_the_batch_runner_on_a_run_that_opens_a_relief_valve(tmp_path, monkeypatch):
+    """With the relief valves set to crack at P_s (a config folder of its own, for the graph and the
+    batch runner alike) the knee's rod chamber opens one at ≈ 1.06 s: the graph still computes
+    exactly what the batch runner does, the hydraulic report included; the plant said WARN while it
+    was open."""
+    import shutil
+
+    from hydroexo_control.bag import read_bag
+    from hydroexo_control.model import ExoModel
+
+    config = tmp_path / "config"
+    shutil.copytree(ROOT / "config", config)
+    exo = config / "exoskeleton.yaml"
+    exo.write_text(exo.read_text().replace("crack_pressure_Pa: 5.25e+7", "crack_pressure_Pa: 5.0e+7"))
+    (config / "scenarios" / "relief.yaml").write_text(RELIEF_SCENARIO)
+    monkeypatch.setenv("HYDROEXO_CONFIG_DIR", str(config))
+    assert ExoModel.default().params.P_crack == 5.0e7
+    r, out = bringup(tmp_path, "--scenario", "relief")
+    assert r.returncode == 0, r.stdout + r.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    got = summary["runs"][0]
+    sc = load_scenario("relief")
+    want = simulate(sc, sc.runs[0]).metrics
+    assert want["hydraulics"]["relief_openings"] >= 1 and got["stable"] and want["stable"]
+    for k in KEYS:
+        np.testing.assert_allclose(_vals(got[k]), _vals(want[k]), rtol=1e-6, atol=0, equal_nan=True, err_msg=k)
+    gh, wh = got["hydraulics"], want["hydraulics"]
+    assert gh["relief_openings"] == wh["relief_openings"] and gh["check_openings"] == wh["check_openings"]
+    for k in ("max_pressure_Pa", "min_pressure_Pa", "relief_volume_m3", "relief_open_s", "time_above_supply_s"):
+        assert gh[k] == pytest.approx(wh[k], rel=1e-6), k
+    diag = read_bag(out / "bag", topics=["/hydroexo/diagnostics"])["/hydroexo/diagnostics"]
+    warns = [st.message for _, m in diag for st in m.status
+             if st.name == "hydroexo_plant" and st.level == 1 and st.message.startswith("relief valve open")]
+    opened = {f"{j}.{c}" for j, cs in wh["per_chamber"].items() for c, e in cs.items() if e["relief_openings"]}
+    assert opened and all(any(name in w for w in warns) for name in opened), (opened, warns)
+
+
 @pytest.mark.parametrize("layout,process", [("separate", "hydroexo_motion"), ("single", "hydroexo_all")])
 def test_a_node_that_fails_to_start_is_named(tmp_path, layout, process):
     base = yaml.safe_load((ROOT / "config/ros/hydroexo.yaml").read_text())
@@ -145,7 +192,7 @@ def test_the_bag_holds_every_topic_with_one_message_per_sample(tmp_path):
     assert set(TOPICS) <= set(counts), counts
     n = 501  # samples 0 .. 500 of a 0.5 s run at 1 kHz
     for topic in TOPICS:
-        if topic.endswith("diagnostics"):
+        if topic.endswith(("diagnostics", "plant_report")):
             assert counts[topic] >= 1
         else:
             assert counts[topic] == n, (topic, counts[topic])

@@ -122,7 +122,7 @@ def test_bad_measurements_latch_the_safe_state_until_cleared(tmp_path):
                                  for s in h.diag))
         assert "not finite" in h.clear().message
         assert not h.sample(9).safe_state                          # re-activated
-        cases = [dict(p1=6e7), dict(n_pos=2), dict(q=[-2.2, -0.1, -0.2]), dict(stamp_ns=1)]  # range, length,
+        cases = [dict(p1=7e7), dict(n_pos=2), dict(q=[-2.2, -0.1, -0.2]), dict(stamp_ns=1)]  # range, length,
         k = 10                                                                              # workspace, stamp
         for case in cases:
             assert not h.sample(k).safe_state
@@ -310,13 +310,20 @@ def test_a_killed_node_stops_the_graph_and_the_bag_keeps_what_was_recorded(tmp_p
 
 
 def test_a_plant_fault_ends_the_run_with_its_cause(tmp_path):
+    """A squat beyond the actuators' reach: the leg collapses until the knee leaves (0, π)."""
     env = ros_env(tmp_path)
-    out, cmd = _bringup(tmp_path, ["--scenario", "set3", "--low-level", "c1", "--duration", "6"], env)
+    scenario = tmp_path / "beyond_reach.yaml"
+    scenario.write_text("name: beyond_reach\nduration_s: 3.0\nreference: intent\n"
+                        "trajectory: {amplitude_rad: [0.3, 0.3, 0.3], angular_frequency_rad_per_s: 3.14159}\n"
+                        "disturbances: {d2: {offset: [2.0, -3.0, 2.0], amplitude: [3.0, 3.0, 3.0], "
+                        "frequency_hz: 1.3}}\nruns: [{label: FARC+C2, high_level: farc, low_level: c2}]\n")
+    out, cmd = _bringup(tmp_path, ["--scenario", str(scenario), "--low-level", "c2"], env)
     r = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True, timeout=180)
     assert r.returncode == 3, r.stdout + r.stderr
     summary = json.loads((out / "summary.json").read_text())
     run = summary["runs"][0]
-    assert run["stable"] is False and "P2 of joint 1" in run["fault"] and "outside [0, P_s" in run["fault"]
-    assert 4.0 < run["duration_s"] < 5.5
+    assert run["stable"] is False and "knee angle" in run["fault"] and "\n" not in run["fault"]
+    assert 1.0 < run["duration_s"] < 1.5  # the batch runner: 1.26 s
+    assert summary["timing"]["fault"] == run["fault"]
     counts = summary["bag"]["counts"]
     assert counts["/hydroexo/joint_states"] == counts["/hydroexo/valve_command"]

@@ -132,7 +132,7 @@ else
     run msgs-build cmake --build "$MSGS_BUILD" -j "$(nproc 2>/dev/null || echo 2)"
     run msgs-install cmake --install "$MSGS_BUILD"
   )
-  run msgs-check "$VPY" -c "from hydroexo_msgs.msg import ActuatorState, ValveCommand, MotionIntent, ControllerState, PlantTruth; ValveCommand()"
+  run msgs-check "$VPY" -c "from hydroexo_msgs.msg import ActuatorState, ValveCommand, MotionIntent, ControllerState, PlantTruth, PlantReport; PlantReport()"
   say "hydroexo_msgs: done in $((SECONDS - t0)) s"
   stamp_set msgs "$msgs_hash"
 fi

@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MotionIntent.msg"
   "msg/ControllerState.msg"
   "msg/PlantTruth.msg"
+  "msg/PlantReport.msg"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

@@ -10,9 +10,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Measurements", "JOINT_NAMES", "MeasurementError", "validate_measurements"]
+__all__ = ["Measurements", "JOINT_NAMES", "CHAMBER_NAMES", "MeasurementError", "validate_measurements"]
 
 JOINT_NAMES = ("ankle", "knee", "hip")
+#: The order of per-chamber arrays (hydraulic reports): chamber 1 (piston side, A1) of each joint, then chamber 2.
+CHAMBER_NAMES = tuple(f"{joint}.chamber{c}" for c in (1, 2) for joint in JOINT_NAMES)
 
 
 @dataclass(frozen=True)
@@ -40,8 +42,9 @@ def validate_measurements(m: Measurements, p_max: float, t_prev: float | None = 
                           pressures: bool = True) -> None:
     """Reject a sample a controller must not act on; the message names the field and the value.
 
-    ``p_max`` is the supply pressure [Pa]; pressures must lie in [0, p_max] (skipped if not
-    ``pressures``). With ``model`` (an ExoModel) the posture must be in the workspace: knee flexed,
+    ``p_max`` is the pressure sensors' full scale [Pa] (``ExoParams.p_sensor_max``; above the relief
+    valves' crack pressure, since a chamber may sit there); pressures must lie in [0, p_max] (skipped
+    if not ``pressures``). With ``model`` (an ExoModel) the posture must be in the workspace: knee flexed,
     0 < q2 < π, and every cylinder on the working side of its dead point (moment arm > 0).
     """
     names = ("q", "qd", "p1", "p2", "f_hm") if pressures else ("q", "qd", "f_hm")

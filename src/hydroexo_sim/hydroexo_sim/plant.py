@@ -20,7 +20,8 @@ from hydroexo_control.model import equations as eq
 from hydroexo_control.model.codegen import BufferedFunction, compiled
 from hydroexo_control.signals import Disturbance
 
-__all__ = ["HydraulicExoPlant", "PlantDisturbances", "PlantFault", "MeasurementNoise", "PlantTruth", "with_substeps"]
+__all__ = ["HydraulicExoPlant", "HydraulicEvents", "PlantDisturbances", "PlantFault", "MeasurementNoise", "PlantTruth",
+           "with_substeps"]
 
 
 _HUMAN_BLOCK = 100  # control periods of human motion per call: as cheap per step as 1000 (0.5 µs), and
@@ -35,8 +36,12 @@ class PlantFault(RuntimeError):
 
     def __init__(self, cause: str, t: float, state: dict):
         self.cause, self.t, self.state = cause, t, state
-        pretty = ", ".join(f"{k}={np.array2string(np.asarray(v), precision=5)}" for k, v in state.items())
-        super().__init__(f"plant fault at t = {t:.4f} s: {cause} ({pretty})")
+        super().__init__(f"plant fault at t = {t:.4f} s: {cause}")  # one line; the state in .details()
+
+    def details(self) -> str:
+        """The message with the full state (q, qd, p1, p2)."""
+        pretty = ", ".join(f"{k}={np.array2string(np.asarray(v), precision=5)}" for k, v in self.state.items())
+        return f"{self} ({pretty})"
 
 
 @dataclass(frozen=True)
@@ -80,43 +85,107 @@ class PlantTruth:
 
 def _physical(p, x, V1, V2, arm):
     """1 if the state x (12) passes every test of :meth:`HydraulicExoPlant._check` (V1, V2 and the
-    moment arms at x given), else 0: finite, 0 ≤ P ≤ P_s, V1, V2, h > 0, 0 < q2 < π. NaN fails."""
-    pr, q2 = x[6:12], x[1]
-    tests = ca.vertcat(ca.fabs(x) < ca.inf, pr >= 0, pr <= p.Ps, V1 > 0, V2 > 0, arm > 0, q2 > 0, q2 < math.pi)
+    moment arms at x given), else 0: finite, V1, V2, h > 0, 0 < q2 < π. NaN fails. Pressures have no
+    bound here (MODEL.md §4): the valves and the relief and check valves decide where they go."""
+    q2 = x[1]
+    tests = ca.vertcat(ca.fabs(x) < ca.inf, V1 > 0, V2 > 0, arm > 0, q2 > 0, q2 < math.pi)
     return ca.mmin(tests)
 
 
-def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function:
-    """[x_next (12), V1, V2, h, x_e at x_next (12), physical] = step([x (12), u (3), vec(W)]):
-    ``substeps`` RK4 steps of length dt/substeps; ``physical`` is :func:`_physical` of x_next.
-    W (15 × (2·substeps + 1)) holds [x_h (3); D̃ (12)] sampled at t, t + h/2, t + h, ...
-    (column-major). Inputs and outputs are packed: one conversion each per call.
+class HydraulicEvents:
+    """Per-chamber hydraulic bookkeeping of a run, accumulated inside the compiled plant step.
+
+    Chambers are ordered [chamber 1 of ankle, knee, hip, chamber 2 of ankle, knee, hip]. Every
+    field is (6,): volumes are integrated with the RK4 weights (the same quadrature as the state);
+    extremes, times and openings are taken at the RK4 substep ends (dt/substeps apart).
     """
-    p, beta = model.params, ca.DM(model.beta)
-    x, u, w = ca.SX.sym("x", 12), ca.SX.sym("u", 3), ca.SX.sym("w", 15)
+
+    FIELDS = ("valve_volume_m3", "relief_volume_m3", "check_volume_m3", "p_max_Pa", "p_min_Pa",
+              "time_above_supply_s", "relief_open_s", "check_open_s", "relief_openings", "check_openings")
+    SIZE = 6 * len(FIELDS)
+    _INDEX = {name: slice(6 * i, 6 * i + 6) for i, name in enumerate(FIELDS)}
+
+    @classmethod
+    def initial(cls, p1, p2) -> np.ndarray:
+        """The packed accumulator (SIZE,) at the start of a run in state (p1, p2)."""
+        acc = np.zeros(cls.SIZE)
+        pressures = np.concatenate([p1, p2])
+        acc[cls._INDEX["p_max_Pa"]] = pressures
+        acc[cls._INDEX["p_min_Pa"]] = pressures
+        return acc
+
+    @classmethod
+    def unpack(cls, acc: np.ndarray) -> dict:
+        """{field: (6,) array} (a copy) of the packed accumulator."""
+        return {name: acc[cls._INDEX[name]].copy() for name in cls.FIELDS}
+
+
+# the packed step input: x (12), u (3), β (7), then the events accumulator and the stage samples W
+_X, _U, _BETA = slice(0, 12), slice(12, 15), slice(15, 22)
+_INPUT_HEAD = 22
+
+
+def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function:
+    """[x_next (12), V1, V2, h, x_e at x_next (3), physical, events (HydraulicEvents.SIZE)]
+    = step([x (12), u (3), β (7), events, vec(W)]): ``substeps`` RK4 steps of length dt/substeps
+    with the machine's inertial parameters β (an input, so that a load can be attached mid-run);
+    ``physical`` is :func:`_physical` of x_next; ``events`` the :class:`HydraulicEvents`
+    accumulator carried through the period. W (15 × (2·substeps + 1)) holds [x_h (3); D̃ (12)]
+    sampled at t, t + h/2, t + h, ... (column-major). Inputs and outputs are packed: one
+    conversion each per call.
+    """
+    p = model.params
+    x, u, w, beta = ca.SX.sym("x", 12), ca.SX.sym("u", 3), ca.SX.sym("w", 15), ca.SX.sym("beta", 7)
     q, qd, p1, p2 = x[0:3], x[3:6], x[6:9], x[9:12]
     x_h, d1, d2, d31, d32 = w[0:3], w[3:6], w[6:9], w[9:12], w[12:15]
     f_hm = eq.interaction_force(p, x_h, eq.contact_pose(p, q), d1)
     qdd = eq.forward_dynamics(p, q, qd, p1, p2, f_hm, beta, d2)
-    p1d, p2d = eq.pressure_rates(p, q, qd, p1, p2, u, d31, d32)
-    rhs = ca.Function("rhs", [x, u, w], [ca.vertcat(qd, qdd, p1d, p2d)])
+    q_in1, q_in2, relief, check = eq.circuit_flows(p, u, p1, p2)
+    p1d, p2d = eq.chamber_pressure_rates(p, q, qd, q_in1 + d31, q_in2 + d32)
+    valve = ca.vertcat(q_in1, q_in2) - check + relief  # through the servo valve's metering edges
+    # the state's derivative, then the flows integrated alongside it (they do not feed back)
+    rhs = ca.Function("rhs", [x, u, w, beta], [ca.vertcat(qd, qdd, p1d, p2d), ca.vertcat(valve, relief, check)])
+    relief_open = ca.Function("relief_open", [x], [eq.relief_flow(p, x[6:12]) > 0])
+    check_open = ca.Function("check_open", [x], [eq.check_flow(p, x[6:12]) > 0])
+    if p.flow_law != "orifice":  # no relief or check valves: never open
+        relief_open = ca.Function("relief_open", [x], [ca.DM.zeros(6)])
+        check_open = ca.Function("check_open", [x], [ca.DM.zeros(6)])
 
+    n_ev = HydraulicEvents.SIZE
     n_w = 15 * (2 * substeps + 1)
-    packed = ca.MX.sym("in", 15 + n_w)
-    X, U = packed[0:12], packed[12:15]
-    W = ca.reshape(packed[15:], 15, 2 * substeps + 1)
+    packed = ca.MX.sym("in", _INPUT_HEAD + n_ev + n_w)
+    X, U, B = packed[_X], packed[_U], packed[_BETA]
+    E = packed[_INPUT_HEAD:_INPUT_HEAD + n_ev]
+    W = ca.reshape(packed[_INPUT_HEAD + n_ev:], 15, 2 * substeps + 1)
+    ev = {name: E[HydraulicEvents._INDEX[name]] for name in HydraulicEvents.FIELDS}
     h = dt / substeps
     xk = X
+    flows = ca.MX.zeros(18)
     for k in range(substeps):
         w0, wm, w1 = W[:, 2 * k], W[:, 2 * k + 1], W[:, 2 * k + 2]
-        k1 = rhs(xk, U, w0)
-        k2 = rhs(xk + h / 2 * k1, U, wm)
-        k3 = rhs(xk + h / 2 * k2, U, wm)
-        k4 = rhs(xk + h * k3, U, w1)
+        k1, f1 = rhs(xk, U, w0, B)
+        k2, f2 = rhs(xk + h / 2 * k1, U, wm, B)
+        k3, f3 = rhs(xk + h / 2 * k2, U, wm, B)
+        k4, f4 = rhs(xk + h * k3, U, w1, B)
+        was_relief, was_check = relief_open(xk), check_open(xk)
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        flows = flows + h / 6 * (f1 + 2 * f2 + 2 * f3 + f4)
+        pk = xk[6:12]
+        is_relief, is_check = relief_open(xk), check_open(xk)
+        ev["p_max_Pa"] = ca.fmax(ev["p_max_Pa"], pk)
+        ev["p_min_Pa"] = ca.fmin(ev["p_min_Pa"], pk)
+        ev["time_above_supply_s"] = ev["time_above_supply_s"] + h * (pk > p.Ps)
+        ev["relief_open_s"] = ev["relief_open_s"] + h * is_relief
+        ev["check_open_s"] = ev["check_open_s"] + h * is_check
+        ev["relief_openings"] = ev["relief_openings"] + is_relief * (1 - was_relief)
+        ev["check_openings"] = ev["check_openings"] + is_check * (1 - was_check)
+    ev["valve_volume_m3"] = ev["valve_volume_m3"] + flows[0:6]
+    ev["relief_volume_m3"] = ev["relief_volume_m3"] + flows[6:12]
+    ev["check_volume_m3"] = ev["check_volume_m3"] + flows[12:18]
     V1, V2 = eq.chamber_volumes(p, xk[0:3])
     arm = eq.moment_arm(p, xk[0:3])
-    out = ca.vertcat(xk, V1, V2, arm, eq.contact_pose(p, xk[0:3]), _physical(p, xk, V1, V2, arm))
+    out = ca.vertcat(xk, V1, V2, arm, eq.contact_pose(p, xk[0:3]), _physical(p, xk, V1, V2, arm),
+                     *[ev[name] for name in HydraulicEvents.FIELDS])
     return ca.Function("plant_step", [packed], [out])
 
 
@@ -152,10 +221,15 @@ class HydraulicExoPlant:
         self._block, self._block_index = None, None  # precomputed human samples, _HUMAN_BLOCK steps each
         self._x_e = None
         self._offsets = np.arange(2 * self.substeps + 1) * (self.dt / (2 * self.substeps))
-        # the step's packed input [x (12), u (3), vec(W)], reused every step; _W views vec(W) as Wᵀ
-        # (column-major), so one row per stage time. Without disturbances its D̃ columns stay zero.
+        # the step's packed input [x (12), u (3), events, vec(W)], reused every step; _W views vec(W)
+        # as Wᵀ (column-major), so one row per stage time. Without disturbances its D̃ columns stay
+        # zero. The events accumulator is carried from one step's output to the next one's input.
         self._inputs = np.zeros(self._step.x.size)
-        self._W = self._inputs[15:].reshape(self._offsets.size, 15)
+        self._events = self._inputs[_INPUT_HEAD:_INPUT_HEAD + HydraulicEvents.SIZE]
+        self._W = self._inputs[_INPUT_HEAD + HydraulicEvents.SIZE:].reshape(self._offsets.size, 15)
+        self._inputs[_BETA] = model.beta
+        self.load_change: tuple[float, np.ndarray] | None = None  # (t_attach [s], β from then on)
+        self._loaded_now = False
         self._rng = np.random.default_rng(noise.seed)
         self._x = np.full(12, np.nan)
         self._k = 0
@@ -181,6 +255,21 @@ class HydraulicExoPlant:
         """The valve command applied over the last period, after saturation [V]."""
         return self._u.copy()
 
+    def schedule_load_change(self, t_attach: float, loaded: ExoModel) -> None:
+        """From the first control period that starts at or after ``t_attach`` [s] the machine is
+        ``loaded`` (a shank load attached, MODEL.md §7): only β changes; q and q̇ are continuous.
+        ``loaded`` must have this plant's geometry (e.g. ``plant.model.with_shank_load(m, a)``)."""
+        if loaded.params.flow_law != self.model.params.flow_law or not math.isfinite(t_attach):
+            raise ValueError("schedule_load_change: the loaded machine must differ from this one by its load only, "
+                             "at a finite time")
+        self.load_change = (float(t_attach), np.array(loaded.beta))
+        self._loaded_now = None  # decided at the next step
+
+    @property
+    def beta(self) -> np.ndarray:
+        """The machine's inertial parameters β (7,) over the last period stepped (MODEL.md §5)."""
+        return self._inputs[_BETA].copy()
+
     def reset(self, q0, t0: float = 0.0, p2_fraction: float = 0.4, qd0=None) -> None:
         """Start at rest in the static balance of MODEL.md §7: P2 = p2_fraction·P_s, τ_act(P1) = G(q0)."""
         q0 = np.asarray(q0, dtype=float)
@@ -192,6 +281,8 @@ class HydraulicExoPlant:
         self._t0, self._k, self._u, self.fault = float(t0), 0, np.zeros(3), None
         self._x_e = None
         self._rng = np.random.default_rng(self.noise.seed)
+        self._events[:] = HydraulicEvents.initial(p1, p2)
+        self._restart_load()
         self._check()
 
     def set_state(self, t: float, q, qd, p1, p2) -> None:
@@ -199,7 +290,13 @@ class HydraulicExoPlant:
         self._x = np.concatenate([np.asarray(v, dtype=float) for v in (q, qd, p1, p2)])
         self._t0, self._k, self.fault = float(t), 0, None
         self._x_e = None
+        self._events[:] = HydraulicEvents.initial(self._x[6:9], self._x[9:12])
+        self._restart_load()
         self._check()
+
+    def _restart_load(self) -> None:
+        self._inputs[_BETA] = self.model.beta
+        self._loaded_now = False if self.load_change is None else None
 
     # ------------------------------------------------------------------ stepping
     def step(self, u) -> None:
@@ -215,8 +312,13 @@ class HydraulicExoPlant:
         lim = self.model.params.u_max
         self._u = np.minimum(np.maximum(u, -lim), lim)  # np.clip (u is finite), at a third of its cost
         inputs, W = self._inputs, self._W
-        inputs[0:12] = self._x
-        inputs[12:15] = self._u
+        inputs[_X] = self._x
+        inputs[_U] = self._u
+        if self.load_change is not None:
+            loaded = self.t >= self.load_change[0] - 1e-9 * self.dt
+            if loaded != self._loaded_now:  # q and q̇ continue: the load arrives moving with the shank
+                inputs[_BETA] = self.load_change[1] if loaded else self.model.beta
+                self._loaded_now = loaded
         if hasattr(self.human, "sample"):
             W[:, 0:3] = self._human_samples(self._k).T
         else:
@@ -227,9 +329,21 @@ class HydraulicExoPlant:
         out = self._step(inputs)
         self._x = out[0:12]
         self._x_e = out[21:24]
+        self._events[:] = out[25:]
         self._k += 1
         if out[24] != 1.0:  # the step's own test of the new state failed: find out what, and fault
             self._check(out[12:21])
+
+    @property
+    def relief_open(self) -> np.ndarray:
+        """(6,) bool: which relief valves are open now ([chamber 1 ×3, chamber 2 ×3])."""
+        p = self.model.params
+        return (self._x[6:12] > p.P_crack) if p.flow_law == "orifice" else np.zeros(6, dtype=bool)
+
+    def hydraulic_events(self) -> dict:
+        """Pressure extremes, time above P_s, valve, relief and check valve activity since the last
+        reset or set_state: {field of :class:`HydraulicEvents`: (6,) array}."""
+        return HydraulicEvents.unpack(self._events)
 
     def _raise(self, cause: str) -> None:
         self.fault = PlantFault(cause, self.t, {k: v.tolist() for k, v in self.state.items()})
@@ -241,15 +355,10 @@ class HydraulicExoPlant:
         Runs when the state is set, and after a step only if the step's compiled copy of these
         tests (:func:`_physical`) failed.
         """
-        x, p = self._x, self.model.params
+        x = self._x
         if not np.all(np.isfinite(x)):
             self._raise("state is not finite (divergence)")
-        q, p1, p2 = x[0:3], x[6:9], x[9:12]
-        for name, pr in (("P1", p1), ("P2", p2)):
-            bad = np.flatnonzero((pr < 0.0) | (pr > p.Ps))
-            if bad.size:
-                i = bad[0]
-                self._raise(f"{name} of joint {i} = {pr[i]:.6g} Pa is outside [0, P_s = {p.Ps:g}] Pa")
+        q = x[0:3]
         if cylinders is None:
             _, h, V1, V2 = self.model.cylinder_state(q)
         else:
@@ -305,8 +414,9 @@ class HydraulicExoPlant:
             r = self._rng
             q = q + n.q_rad * r.standard_normal(3)
             qd = qd + n.qd_rad_per_s * r.standard_normal(3)
-            p1 = np.clip(p1 + n.pressure_Pa * r.standard_normal(3), 0.0, self.model.params.Ps)
-            p2 = np.clip(p2 + n.pressure_Pa * r.standard_normal(3), 0.0, self.model.params.Ps)
+            full_scale = self.model.params.p_sensor_max  # a pressure sensor reads within [0, full scale]
+            p1 = np.clip(p1 + n.pressure_Pa * r.standard_normal(3), 0.0, full_scale)
+            p2 = np.clip(p2 + n.pressure_Pa * r.standard_normal(3), 0.0, full_scale)
             f = f + np.array([n.force_N, n.force_N, n.torque_N_m]) * r.standard_normal(3)
         return Measurements(self.t, q, qd, p1, p2, f)
 

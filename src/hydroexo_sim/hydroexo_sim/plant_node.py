@@ -18,7 +18,7 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
-from hydroexo_msgs.msg import ActuatorState, PlantTruth, ValveCommand
+from hydroexo_msgs.msg import ActuatorState, PlantReport, PlantTruth, ValveCommand
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -27,7 +27,8 @@ from sensor_msgs.msg import JointState
 from hydroexo_control.config import Field
 from hydroexo_control.experiments.runner import build_plant
 from hydroexo_control.ros import topics as T
-from hydroexo_control.ros.conversions import measurement_msgs, plant_truth_msg, u_from_valve_command
+from hydroexo_control.interfaces import CHAMBER_NAMES
+from hydroexo_control.ros.conversions import measurement_msgs, plant_report_msg, plant_truth_msg, u_from_valve_command
 from hydroexo_control.ros.params import COMMON, read_node_parameters
 from hydroexo_control.ros.run_config import resolve_run
 from hydroexo_control.ros.runtime import run_node
@@ -70,6 +71,8 @@ class PlantNode(Node):
             pub(WrenchStamped, T.WRENCH)
         self.pub_truth = pub(PlantTruth, T.PLANT_TRUTH)
         self.pub_diag = pub(DiagnosticArray, T.DIAGNOSTICS)
+        self.pub_report = self.create_publisher(PlantReport, T.PLANT_REPORT, T.QOS_LATCHED)
+        self.relief_was_open = False
         self.pub_clock = self.create_publisher(ClockMsg, T.CLOCK, 10) if self.run.mode == "lockstep" else None
         # the loop's messages travel as CDR bytes (ros/wire.py): no rclpy message objects per sample
         wire.subscribe(self, {T.VALVE_COMMAND: ValveCommand}, lambda _topic, msg: self.on_command(msg), T.QOS)
@@ -91,7 +94,7 @@ class PlantNode(Node):
         self.t0_wall = time.monotonic()
         self.ready_since = None
         self.start_timer = self.create_timer(0.05, self.try_start, clock=self.wall)
-        self.create_timer(0.5, self.publish_diagnostics, clock=self.wall)
+        self.create_timer(0.5, self.publish_reports, clock=self.wall)
         self.get_logger().info(f"{self.run.spec.label} on {self.run.scenario.name}, {self.run.mode}, "
                                f"{self.run.scenario.duration:g} s")
 
@@ -197,10 +200,14 @@ class PlantNode(Node):
         try:
             self.plant.step(u)
         except PlantFault as exc:
+            self.get_logger().error(exc.details())
             self.stop(str(exc), code=4)
             return
         self.k += 1
         self.publish_sample()
+        if self.plant.relief_open.any() != self.relief_was_open:  # say so at once, not at the next report
+            self.relief_was_open = not self.relief_was_open
+            self.publish_reports()
 
     def realtime_tick(self):
         if self.finished:
@@ -236,14 +243,14 @@ class PlantNode(Node):
             last = self.pending_ns if self.pending_ns is not None else 0
             nan = np.full(3, np.nan)
             self.pub_truth.publish(plant_truth_msg(last, nan, nan, fault=fault, finished=True))
-        self.publish_diagnostics(final=True)
+        self.publish_reports(final=True)
         self.finished, self.exit_code = True, code
 
     def timing(self, window: int | None = None) -> dict:
         """Run timing; realtime latency statistics over the last ``window`` commands (None: all)."""
         wall = (time.monotonic() - self.t_start) if self.t_start else 0.0
         out = {"mode": self.run.mode, "steps": self.k, "samples_published": self.published, "wall_s": wall,
-               "rate_hz": self.k / wall if wall > 0 else 0.0}
+               "rate_hz": self.k / wall if wall > 0 else 0.0, "t_s": self.k * self.run.gains.dt}
         if self.run.mode == "realtime":
             received = len(self.latencies)
             lat = np.array(self.latencies[-window:] if window else self.latencies) * 1e3
@@ -254,16 +261,33 @@ class PlantNode(Node):
                        latency_ms_max=float(lat.max()) if lat.size else None)
         return out
 
-    def publish_diagnostics(self, final: bool = False):
+    def publish_reports(self, final: bool = False):
+        """The typed PlantReport (timing and hydraulics) and its human-readable diagnostics: ERROR on
+        a fault, WARN while a relief valve is open, OK otherwise."""
         if self.finished:  # the final report is out: a later periodic one would read as "running"
             return
         stamp = self.get_clock().now().to_msg() if self.run.mode == "realtime" else T.to_stamp(self.stamp())
-        level = DiagnosticStatus.ERROR if self.fault else DiagnosticStatus.OK
         # while running, latency statistics of the last second only: over the whole run they cost a
         # millisecond of the 1 kHz loop by the end of a long run
-        values = self.timing(None if final else 1000) | {"t_s": self.k * self.run.gains.dt, "final": final}
-        self.pub_diag.publish(diagnostics(stamp, "hydroexo_plant", "simulator", level,
-                                          self.fault or ("finished" if final else "running"), values))
+        timing = self.timing(None if final else 1000)
+        events = self.plant.hydraulic_events()
+        relief_open = self.plant.relief_open
+        self.pub_report.publish(plant_report_msg(self.stamp() + self.t0_ns, final, self.fault, timing,
+                                                 self.plant.model.params.flow_law, events, relief_open))
+        if self.fault:
+            level, message = DiagnosticStatus.ERROR, self.fault
+        elif relief_open.any():
+            p = self.plant.state
+            pressures = np.concatenate([p["p1"], p["p2"]])
+            where = ", ".join(f"{CHAMBER_NAMES[i]} at {pressures[i] * 1e-6:.2f} MPa" for i in np.flatnonzero(relief_open))
+            level, message = DiagnosticStatus.WARN, f"relief valve open: {where}"
+        else:
+            level, message = DiagnosticStatus.OK, "finished" if final else "running"
+        values = timing | {"final": final,
+                           "p_max_MPa": round(float(events["p_max_Pa"].max()) * 1e-6, 3),
+                           "relief_openings": int(events["relief_openings"].sum()),
+                           "relief_open_s": round(float(events["relief_open_s"].sum()), 4)}
+        self.pub_diag.publish(diagnostics(stamp, "hydroexo_plant", "simulator", level, message, values))
 
     def close(self):
         self.get_logger().info(f"published {self.published} samples")

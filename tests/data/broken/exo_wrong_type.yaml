@@ -67,10 +67,14 @@ valves:
   - 1.0e-08
   - 1.0e-08
   input_limit_V: ten
+  flow_law: orifice
 hydraulics:
   supply_pressure_Pa: 50000000.0
   tank_pressure_Pa: 100000.0
   bulk_modulus_Pa: 87000000.0
+  pressure_sensor_max_Pa: 6.0e+7
+  relief_valve: {crack_pressure_Pa: 5.25e+7, flow_coefficient_m3_per_s_Pa: 1.0e-10}
+  check_valve: {flow_coefficient_m3_per_s_Pa: 1.0e-10}
 shank_load:
   mass_kg: 0.0
   at_m: 0.2828

@@ -7,6 +7,7 @@ progress, prints a comparison table and the paper's claim check, and writes
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import multiprocessing as mp
@@ -21,7 +22,9 @@ import numpy as np
 
 from ..config import ConfigError
 from ..model import ExoModel
+from ..model.params import FLOW_LAWS
 from .claims import evaluate_claims
+from .metrics import add_load_change_metrics
 from .runner import ProgressLine, scenario_gains, simulate
 from .scenario import load_scenario, scenario_names
 
@@ -35,7 +38,7 @@ def _init_worker(q):
     _progress_queue = q
 
 
-def _worker(scenario, spec):
+def _worker(scenario, spec, model):
     """Run one spec in a worker process, reporting progress through the shared queue."""
     last = [0.0]
 
@@ -48,7 +51,7 @@ def _worker(scenario, spec):
             except Exception:  # noqa: BLE001 - progress is best effort
                 pass
 
-    return simulate(scenario, spec, progress=report)
+    return simulate(scenario, spec, nominal=model, progress=report)
 
 
 def _fmt3(v, digits=3):
@@ -58,11 +61,12 @@ def _fmt3(v, digits=3):
 def format_table(scenario, results) -> str:
     lines = [f"\n== {scenario.name}: {scenario.description}  ({scenario.duration:g} s)",
              f"{'run':<18} {'ok':<3} {'force RMS [N N Nm]':<30} {'force RMS last period':<30} "
-             f"{'track RMS [rad]':<30} {'u peak [V]':<30} {'wall s':>6}"]
+             f"{'track RMS [rad]':<30} {'u peak [V]':<30} {'P max MPa':>9} {'relief':>6} {'wall s':>6}"]
     for r in results:
         m = r.metrics
         lines.append(f"{m['label']:<18} {'yes' if m['stable'] else 'NO':<3} {_fmt3(m['force_rms']):<30} "
                      f"{_fmt3(m['force_rms_last_period']):<30} {_fmt3(m['track_rms']):<30} {_fmt3(m['u_peak']):<30} "
+                     f"{m['hydraulics']['max_pressure_Pa'] * 1e-6:9.2f} {m['hydraulics']['relief_openings']:>5}x "
                      f"{r.wall_time:6.1f}")
         if m["fault"]:
             lines.append(f"{'':<18}     fault: {m['fault']}")
@@ -75,6 +79,7 @@ def _write_scenario(scenario, results, out_dir: Path, plots: bool, nominal: ExoM
     metrics = {"scenario": scenario.name, "description": scenario.description, "duration_s": scenario.duration,
                "source": scenario.source, "runs": [r.metrics for r in results]}
     loaded = nominal.with_shank_load(scenario.load_mass, scenario.load_at).beta if scenario.load_mass > 0 else None
+    add_load_change_metrics(scenario, results)
     metrics["claim"] = evaluate_claims(scenario.name, results, loaded, nominal.beta)
     tmp = d / "metrics.json.tmp"
     tmp.write_text(json.dumps(metrics, indent=2, allow_nan=False, default=_json_default))
@@ -93,10 +98,12 @@ def _json_default(x):
     raise TypeError(f"not JSON serializable: {type(x)}")
 
 
-def run_scenarios(scenarios, out_dir: Path, jobs: int = 1, plots: bool = True, stream=sys.stderr) -> list[dict]:
+def run_scenarios(scenarios, out_dir: Path, jobs: int = 1, plots: bool = True, stream=sys.stderr,
+                  model: ExoModel | None = None) -> list[dict]:
     """Run every run of every scenario (``jobs`` processes); write each scenario's results as soon as
-    all its runs are done. Returns the list of metrics dicts."""
-    nominal = ExoModel.default()
+    all its runs are done. ``model``: the machine (default ``config/exoskeleton.yaml``). Returns the
+    list of metrics dicts."""
+    nominal = model or ExoModel.default()
     tasks = [(s, spec) for s in scenarios for spec in s.runs]
     results = {s.name: {} for s in scenarios}
     written = []
@@ -116,7 +123,8 @@ def run_scenarios(scenarios, out_dir: Path, jobs: int = 1, plots: bool = True, s
 
     if jobs <= 1:
         for s, spec in tasks:
-            r = simulate(s, spec, progress=ProgressLine(f"[{s.name}] {spec.label:<16}", s.duration, stream))
+            r = simulate(s, spec, nominal=nominal,
+                         progress=ProgressLine(f"[{s.name}] {spec.label:<16}", s.duration, stream))
             results[s.name][spec.label] = r
             if len(results[s.name]) == len(s.runs):
                 finish(s.name)
@@ -128,7 +136,7 @@ def run_scenarios(scenarios, out_dir: Path, jobs: int = 1, plots: bool = True, s
     tty = hasattr(stream, "isatty") and stream.isatty()
     last_print = 0.0
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(q,)) as pool:
-        futures = {pool.submit(_worker, s, spec): (s, spec) for s, spec in tasks}
+        futures = {pool.submit(_worker, s, spec, nominal): (s, spec) for s, spec in tasks}
         pending = set(futures)
         try:
             while pending:
@@ -170,6 +178,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("results/experiments"), help="output folder")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes (default 2)")
     ap.add_argument("--no-plots", action="store_true", help="skip the figures")
+    ap.add_argument("--flow-law", choices=FLOW_LAWS, help="the plant's valve law, instead of the model file's "
+                    "(valves.flow_law): orifice (MODEL.md §4) or paper_eq1 (eq. (1) as written)")
     args = ap.parse_args(argv)
     try:
         if args.scenario_file:
@@ -182,12 +192,15 @@ def main(argv=None) -> int:
             scenarios = [s.with_duration(args.duration) for s in scenarios]
         for s in scenarios:  # validate gain overrides before any run starts
             scenario_gains(s)
+        model = ExoModel.default()
+        if args.flow_law is not None:
+            model = ExoModel(dataclasses.replace(model.params, flow_law=args.flow_law))
     except (ConfigError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
     try:
-        run_scenarios(scenarios, args.out, jobs=max(1, args.jobs), plots=not args.no_plots)
+        run_scenarios(scenarios, args.out, jobs=max(1, args.jobs), plots=not args.no_plots, model=model)
     except KeyboardInterrupt:
         print("\ninterrupted: scenarios finished so far are written under " + str(args.out), file=sys.stderr)
         return 130

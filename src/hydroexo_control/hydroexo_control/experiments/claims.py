@@ -9,8 +9,8 @@ CLAIMS = {
     "set1": "C2 tracks better than C1",
     "set2": "FARC gives a smaller interaction force than FDRC",
     "set3": "FARC+C2 gives a smaller force and a better Δ1n estimate than FARC+C1",
-    "set4": "with the 2.72 kg shank load FARC+C3 stays closer to its no-load performance than FARC+C1, "
-            "and its β1, β5 estimates move toward the loaded values",
+    "set4": "when the 2.72 kg shank load is attached, FARC+C3's interaction force stays closer to its no-load "
+            "force than FARC+C1's, and C3's β1, β5 estimates move toward the loaded values",
 }
 
 
@@ -41,7 +41,8 @@ def evaluate_claims(name: str, results, loaded_beta=None, nominal_beta=None) -> 
     """
     runs = {r.spec.label: r for r in results}
     labels = {"set1": ("C1", "C2"), "set2": ("FDRC+C2", "FARC+C2"), "set3": ("FARC+C1", "FARC+C2"),
-              "set4": ("FARC+C1", "FARC+C3", "FARC+C1 no-load", "FARC+C3 no-load")}.get(name)
+              "set4": ("FARC+C1", "FARC+C3", "FARC+C1 no-load", "FARC+C3 no-load", "FARC+C1 load at 10 s",
+                       "FARC+C3 load at 10 s")}.get(name)
     out = {"claim": CLAIMS.get(name, ""), "reproduced": False, "partial": False, "window_s": None, "evidence": ""}
     if labels is None:
         out["evidence"] = "no paper claim for this scenario"
@@ -75,6 +76,11 @@ def evaluate_claims(name: str, results, loaded_beta=None, nominal_beta=None) -> 
         d3 = _norm(np.subtract(m["FARC+C3"]["force_rms"], m["FARC+C3 no-load"]["force_rms"]))
         t1 = _norm(np.subtract(m["FARC+C1"]["track_rms"], m["FARC+C1 no-load"]["track_rms"]))
         t3 = _norm(np.subtract(m["FARC+C3"]["track_rms"], m["FARC+C3 no-load"]["track_rms"]))
+        change = {lo: runs[f"FARC+{lo} load at 10 s"].metrics.get("load_change") for lo in ("C1", "C3")}
+        rel = {}
+        for lo, c in change.items():  # largest relative change of the force RMS over the 2 s after attaching
+            if c and c.get("evaluable"):
+                rel[lo] = max(abs(d) / ref for d, ref in zip(c["force_rms_after_change"], c["force_rms_after_reference"]))
         c3 = runs["FARC+C3"].series
         moved = {}
         if loaded_beta is not None and nominal_beta is not None:
@@ -83,10 +89,14 @@ def evaluate_claims(name: str, results, loaded_beta=None, nominal_beta=None) -> 
                     est = c3[col][-1, i]
                     moved[f"{key} {nm}"] = (round(float(est), 4),
                                             bool(abs(est - loaded_beta[i]) < abs(nominal_beta[i] - loaded_beta[i])))
-        ok = d3 < d1 and bool(moved) and all(v[1] for v in moved.values())
-        ev = (f"|F_rms(load) − F_rms(no load)| C1 {d1:.4g} vs C3 {d3:.4g} [N]; same for tracking RMS C1 {t1:.3g} vs "
-              f"C3 {t3:.3g} rad; final estimates of FARC+C3 (value, moved toward loaded): {moved}; nominal β1, β5 "
-              f"= {nominal_beta[0]:.4f}, {nominal_beta[4]:.4f}, loaded {loaded_beta[0]:.4f}, {loaded_beta[4]:.4f}")
+        ok = len(rel) == 2 and rel["C3"] < rel["C1"] and bool(moved) and all(v[1] for v in moved.values())
+        recov = {lo: c.get("recovery_time_s") for lo, c in change.items() if c}
+        ev = ("load attached at 10 s: largest relative change of the force RMS over the next 2 s against the "
+              f"no-load run C1 {rel.get('C1', float('nan')):.3%} vs C3 {rel.get('C3', float('nan')):.3%}; recovery times "
+              f"[s] per axis {recov}. Load from t = 0: |F_rms(load) − F_rms(no load)| C1 {d1:.4g} vs C3 {d3:.4g} "
+              f"[N]; tracking RMS C1 {t1:.3g} vs C3 {t3:.3g} rad. Final estimates of FARC+C3 (value, moved toward "
+              f"loaded): {moved}; nominal β1, β5 = {nominal_beta[0]:.4f}, {nominal_beta[4]:.4f}, loaded "
+              f"{loaded_beta[0]:.4f}, {loaded_beta[4]:.4f}")
     out.update(reproduced=bool(ok), partial=bool(ok and not full), evidence=ev + note)
     return out
 

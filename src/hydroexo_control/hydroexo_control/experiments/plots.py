@@ -20,6 +20,13 @@ def _style(ax, ylabel):
     ax.grid(True, alpha=0.3)
 
 
+def _mark_attach(axes, attach_times) -> None:
+    """A vertical line at each time a shank load is attached (Set4's load change)."""
+    for ax in axes.ravel():
+        for i, t in enumerate(attach_times):
+            ax.axvline(t, color="tab:red", ls=":", lw=1.2, label="load attached" if i == 0 else None)
+
+
 def plot_tracking(results, out: Path, title: str) -> Path:
     """Tracking error of each joint and valve inputs (cf. Fig. 3)."""
     fig, axes = plt.subplots(3, 2, figsize=(12, 8), sharex=True)
@@ -45,7 +52,7 @@ def plot_tracking(results, out: Path, title: str) -> Path:
     return path
 
 
-def plot_forces(results, out: Path, title: str) -> Path:
+def plot_forces(results, out: Path, title: str, attach_times=()) -> Path:
     """Interaction force and the Δ1n estimate of the high level (cf. Figs. 4, 5, 6, 7)."""
     with_intent = [r for r in results if r.spec.high_level is not None]
     fig, axes = plt.subplots(3, 2 if with_intent else 1, figsize=(12 if with_intent else 7, 8), sharex=True,
@@ -66,6 +73,7 @@ def plot_forces(results, out: Path, title: str) -> Path:
         axes[-1, 1].set_xlabel("t [s]")
     for j in range(3):
         _style(axes[j, 0], AXES[j])
+    _mark_attach(axes, attach_times)
     axes[0, 0].set_title("(a) human–machine interaction force")
     axes[0, 0].legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel("t [s]")
@@ -77,7 +85,7 @@ def plot_forces(results, out: Path, title: str) -> Path:
     return path
 
 
-def plot_estimates(results, out: Path, title: str, loaded_beta=None) -> Path | None:
+def plot_estimates(results, out: Path, title: str, loaded_beta=None, attach_times=()) -> Path | None:
     """β1 (ZZ1) and β5 (MX1) of the low level: controller θ̂_q and observer θ̄_q (cf. Fig. 8)."""
     adaptive = [r for r in results if r.spec.low_level == "c3"]
     if not adaptive:
@@ -94,6 +102,7 @@ def plot_estimates(results, out: Path, title: str, loaded_beta=None) -> Path | N
         for row, idx in ((0, 0), (1, 4)):
             for col in (0, 1):
                 axes[row, col].axhline(loaded_beta[idx], color="k", ls="--", lw=0.8, label="true (loaded)")
+    _mark_attach(axes, attach_times)
     axes[0, 0].set_title("(a) controller estimate θ̂_q")
     axes[0, 1].set_title("(b) observer estimate θ̄_q")
     axes[0, 0].legend(fontsize=8)
@@ -111,8 +120,9 @@ def plot_scenario(scenario, results, out: Path, loaded_beta=None) -> list[Path]:
     """All figures of one scenario into ``out``; returns their paths."""
     out.mkdir(parents=True, exist_ok=True)
     title = f"{scenario.name}: {scenario.description}"
-    paths = [plot_tracking(results, out, title), plot_forces(results, out, title)]
-    est = plot_estimates(results, out, title, loaded_beta)
+    attach = sorted({t for r in results if (t := r.spec.attach_time(scenario)) is not None and t > 0})
+    paths = [plot_tracking(results, out, title), plot_forces(results, out, title, attach)]
+    est = plot_estimates(results, out, title, loaded_beta, attach)
     if est is not None:
         paths.append(est)
     return [p for p in paths if p is not None]

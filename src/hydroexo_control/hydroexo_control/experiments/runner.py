@@ -19,7 +19,7 @@ from ..controllers.cascade import MotionController, make_intent
 from ..config import config_path
 from ..model import ExoModel, WorkspaceError
 from ..signals import HumanMotion
-from .metrics import run_metrics
+from .metrics import hydraulics_metrics, run_metrics
 from .scenario import RunSpec, Scenario
 
 __all__ = ["RunResult", "Rig", "build_intent", "build_plant", "build_rig", "reset_controllers", "simulate",
@@ -47,11 +47,14 @@ def build_plant(scenario: Scenario, spec: RunSpec, gains: ControllerGains,
     """The true machine of one run (with the scenario's shank load unless the run opts out), reset
     to the start state of MODEL.md §7."""
     nominal = nominal or ExoModel.default()
-    loaded = spec.shank_load and scenario.load_mass > 0
-    truth = nominal.with_shank_load(scenario.load_mass, scenario.load_at) if loaded else nominal
+    attach = spec.attach_time(scenario)
+    loaded = nominal.with_shank_load(scenario.load_mass, scenario.load_at) if attach is not None else nominal
+    truth = loaded if attach == 0.0 else nominal  # a load attached later: the plant starts without it
     traj = scenario.trajectory
     plant = HydraulicExoPlant(truth, HumanMotion(traj, truth), gains.dt, scenario.substeps,
                               PlantDisturbances(**scenario.disturbances), MeasurementNoise(**scenario.noise))
+    if attach is not None and attach > 0.0:
+        plant.schedule_load_change(attach, loaded)
     plant.reset(traj(0.0))
     return plant
 
@@ -145,7 +148,7 @@ def simulate(scenario: Scenario, spec: RunSpec, gains: ControllerGains | None = 
     s = _Series(n + 1)
     low = motion.low_level
     adaptive_q = isinstance(low, ArcController)
-    fault = None
+    fault, fault_state = None, None
     t0 = time.perf_counter()
     for k in range(n + 1):
         meas = plant.measure()
@@ -176,7 +179,7 @@ def simulate(scenario: Scenario, spec: RunSpec, gains: ControllerGains | None = 
         try:
             plant.step(cmd.u)
         except PlantFault as exc:
-            fault = str(exc)
+            fault, fault_state = str(exc), exc.state
             break
         if progress is not None:
             progress(plant.t)
@@ -187,7 +190,8 @@ def simulate(scenario: Scenario, spec: RunSpec, gains: ControllerGains | None = 
     if scenario.reference == "trajectory":  # Set1: error against x_2d itself (MODEL.md §7)
         series["q_ref"] = scenario.trajectory.sample(series["t"]).T
     metrics = run_metrics(scenario, spec, series, fault, nominal_theta_q(rig.nominal) if adaptive_q else None,
-                          low.saturation_count)
+                          low.saturation_count, hydraulics_metrics(plant.hydraulic_events(), plant.model.params))
+    metrics["fault_state"] = fault_state
     metrics["wall_time_s"] = wall
     metrics["realtime_factor"] = (series["t"][-1] / wall) if wall > 0 and series["t"].size else None
     return RunResult(scenario.name, spec, metrics, series, fault, wall)

@@ -28,9 +28,13 @@ _RUN = {
     "high_level": Field("str", "farc | fdrc | none", choices=(*HIGH_LEVELS, "none"), default="none"),
     "low_level": Field("str", "c1 | c2 | c3", choices=LOW_LEVELS),
     "shank_load": Field("bool", "apply the scenario's shank load to the plant", default=True),
+    "load_attach_at_s": Field("float", "attach the shank load at this time instead of the scenario's "
+                              "shank_load.attach_at_s [s]", ge=0.0, le=3600.0, default=None),
 }
 _LOAD = {"mass_kg": Field("float", "point load on the shank [kg]", ge=0.0, lt=100.0, default=0.0),
-         "at_m": Field("float", "its distance from the ankle [m]", ge=0.0, le=1.0, default=0.2828)}
+         "at_m": Field("float", "its distance from the ankle [m]", ge=0.0, le=1.0, default=0.2828),
+         "attach_at_s": Field("float", "when the load is attached (MODEL.md §7: only β1, β5 change, q and q̇ "
+                              "are continuous) [s]; 0 = present from the start", ge=0.0, le=3600.0, default=0.0)}
 _DIST = {"d1": Field("map", default={}), "d2": Field("map", default={}),
          "d31": Field("map", default={}), "d32": Field("map", default={})}
 _NOISE = {"q_rad": Field("float", "std of q [rad]", ge=0.0, default=0.0),
@@ -50,6 +54,13 @@ class RunSpec:
     high_level: str | None   # "farc", "fdrc" or None (Set1: the low level alone)
     low_level: str           # "c1", "c2", "c3"
     shank_load: bool = True
+    load_attach_at_s: float | None = None  # None: the scenario's attach time
+
+    def attach_time(self, scenario: "Scenario") -> float | None:
+        """When this run's plant carries the shank load [s] (0: from the start), None if never."""
+        if not (self.shank_load and scenario.load_mass > 0):
+            return None
+        return scenario.load_attach_at if self.load_attach_at_s is None else self.load_attach_at_s
 
 
 @dataclass(frozen=True)
@@ -61,6 +72,7 @@ class Scenario:
     trajectory: JointSinusoid
     load_mass: float
     load_at: float
+    load_attach_at: float                # [s], 0 = from the start
     disturbances: dict                   # name -> Disturbance
     noise: dict
     substeps: int
@@ -106,9 +118,11 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             check(hl is not None, src, f"runs[{i}].high_level", "reference 'intent' needs farc or fdrc")
         else:
             check(hl is None, src, f"runs[{i}].high_level", "reference 'trajectory' runs the low level alone: use none")
-        runs.append(RunSpec(d["label"], hl, d["low_level"], d["shank_load"]))
+        check(d["load_attach_at_s"] is None or (d["shank_load"] and load["mass_kg"] > 0), src,
+              f"runs[{i}].load_attach_at_s", "needs shank_load true and a scenario shank_load.mass_kg > 0")
+        runs.append(RunSpec(d["label"], hl, d["low_level"], d["shank_load"], d["load_attach_at_s"]))
     labels = [r.label for r in runs]
     check(len(set(labels)) == len(labels), src, "runs", f"labels must be unique, got {labels}")
     return Scenario(top["name"], top["description"], top["duration_s"], top["reference"], traj,
-                    load["mass_kg"], load["at_m"], dist, noise, plant["substeps"], top["gain_overrides"],
+                    load["mass_kg"], load["at_m"], load["attach_at_s"], dist, noise, plant["substeps"], top["gain_overrides"],
                     tuple(runs), src)

@@ -18,7 +18,8 @@ from .params import ExoParams
 __all__ = [
     "link_angles", "contact_pose", "mass_matrix", "potential_energy", "gravity", "coriolis_matrix",
     "inverse_dynamics", "cylinder_length", "cylinder_displacement", "moment_arm", "chamber_volumes",
-    "valve_flows", "pressure_rates", "actuator_torque", "interaction_force", "forward_dynamics",
+    "valve_flows", "orifice_flows", "relief_flow", "check_flow", "chamber_pressure_rates", "pressure_rates",
+    "circuit_flows", "plant_pressure_rates", "actuator_torque", "interaction_force", "forward_dynamics",
     "load_flow_terms",
 ]
 
@@ -116,32 +117,94 @@ def chamber_volumes(p: ExoParams, q):
     return ca.DM(p.Vh1) + ca.DM(p.A1) * xL, ca.DM(p.Vh2) - ca.DM(p.A2) * xL
 
 
-def _sqrt_drops(p: ExoParams, u, p1, p2):
-    """sqrt(|ΔP1|), sqrt(|ΔP2|) with the sign switch of (1) on the spool direction."""
+def _metering_drops(p: ExoParams, u, p1, p2):
+    """ΔP1, ΔP2 across the metering edge each chamber is connected to, by the spool direction [Pa]:
+    u ≥ 0: supply → chamber 1 (P_s − P1), chamber 2 → tank (P2 − P_r); u < 0 the mirror image.
+    Both are ≥ 0 while P_r ≤ P ≤ P_s."""
     positive = u >= 0
     dp1 = ca.if_else(positive, p.Ps - p1, p1 - p.Pr)
     dp2 = ca.if_else(positive, p2 - p.Pr, p.Ps - p2)
-    return ca.sqrt(ca.fabs(dp1)), ca.sqrt(ca.fabs(dp2))
+    return dp1, dp2
 
 
 def valve_flows(p: ExoParams, u, p1, p2):
     """Q1 = k_q1 u sqrt|ΔP1| (into chamber 1), Q2 = k_q2 u sqrt|ΔP2| (out of chamber 2) [m^3/s], (1).
 
-    ``u`` is the spool position, equal to the valve input in V (valve dynamics neglected).
+    Eq. (1) as the paper writes it, the controllers' design model: the flow takes the sign of u
+    whatever the pressures. ``u`` is the spool position, equal to the valve input in V (valve
+    dynamics neglected).
     """
-    s1, s2 = _sqrt_drops(p, u, p1, p2)
-    return ca.DM(p.kq1) * u * s1, ca.DM(p.kq2) * u * s2
+    dp1, dp2 = _metering_drops(p, u, p1, p2)
+    return ca.DM(p.kq1) * u * ca.sqrt(ca.fabs(dp1)), ca.DM(p.kq2) * u * ca.sqrt(ca.fabs(dp2))
+
+
+def orifice_flows(p: ExoParams, u, p1, p2):
+    """Q1 (into chamber 1), Q2 (out of chamber 2) [m^3/s] of the physical orifice law, MODEL.md §4.
+
+    Each metering edge passes k u sgn(ΔP) sqrt|ΔP|: the flow follows the pressure drop, so a
+    chamber above supply (or below tank) pushes oil back through the open edge instead of being
+    pumped further. Identical to :func:`valve_flows` while P_r ≤ P1, P2 ≤ P_s.
+    """
+    dp1, dp2 = _metering_drops(p, u, p1, p2)
+    return (ca.DM(p.kq1) * u * ca.sign(dp1) * ca.sqrt(ca.fabs(dp1)),
+            ca.DM(p.kq2) * u * ca.sign(dp2) * ca.sqrt(ca.fabs(dp2)))
+
+
+def relief_flow(p: ExoParams, pressure):
+    """Q_rv = k_rv max(0, P − P_crack) out of a chamber to tank [m^3/s] (MODEL.md §4)."""
+    return p.k_relief * ca.fmax(0, pressure - p.P_crack)
+
+
+def check_flow(p: ExoParams, pressure):
+    """Q_cv = k_cv max(0, P_r − P) from tank into a chamber [m^3/s], the anti-cavitation valve."""
+    return p.k_check * ca.fmax(0, p.Pr - pressure)
+
+
+def chamber_pressure_rates(p: ExoParams, q, qd, q_in1, q_in2):
+    """Ṗ1, Ṗ2 (each (3,)) [Pa/s] of chambers receiving the net flows q_in1, q_in2 [m^3/s] (1):
+
+    Ṗ1 = β_e/V1 (−A1 h q̇ + Q_in1), Ṗ2 = β_e/V2 (A2 h q̇ + Q_in2).
+    """
+    h = moment_arm(p, q)
+    V1, V2 = chamber_volumes(p, q)
+    A1, A2 = ca.DM(p.A1), ca.DM(p.A2)
+    return p.beta_e / V1 * (-A1 * h * qd + q_in1), p.beta_e / V2 * (A2 * h * qd + q_in2)
 
 
 def pressure_rates(p: ExoParams, q, qd, p1, p2, u, d31=0, d32=0):
-    """Ṗ1, Ṗ2 (each (3,)) [Pa/s] of (1), with the lumped flow disturbances D̃31, D̃32 [m^3/s]."""
-    h = moment_arm(p, q)
-    V1, V2 = chamber_volumes(p, q)
+    """Ṗ1, Ṗ2 (each (3,)) [Pa/s] of (1), with the lumped flow disturbances D̃31, D̃32 [m^3/s].
+
+    The design model: eq. (1)'s flow law, no relief or check valves (see :func:`circuit_flows`).
+    """
     Q1, Q2 = valve_flows(p, u, p1, p2)
-    A1, A2 = ca.DM(p.A1), ca.DM(p.A2)
-    p1_dot = p.beta_e / V1 * (-A1 * h * qd + Q1 + d31)
-    p2_dot = p.beta_e / V2 * (A2 * h * qd - Q2 + d32)
-    return p1_dot, p2_dot
+    return chamber_pressure_rates(p, q, qd, Q1 + d31, -Q2 + d32)
+
+
+def circuit_flows(p: ExoParams, u, p1, p2):
+    """The plant's net flows into chamber 1 and chamber 2 and its valve flows, by ``p.flow_law``.
+
+    Returns (Q_in1, Q_in2, relief (6,), check (6,)) [m^3/s]; relief and check are ordered
+    [chamber 1 of ankle, knee, hip, chamber 2 of ankle, knee, hip]. ``orifice``: the orifice law
+    plus one relief and one check valve per chamber (MODEL.md §4); ``paper_eq1``: eq. (1) as
+    written, relief and check flows zero.
+    """
+    if p.flow_law == "paper_eq1":
+        Q1, Q2 = valve_flows(p, u, p1, p2)
+        zero = ca.DM.zeros(6)
+        return Q1, -Q2, zero, zero
+    if p.flow_law != "orifice":
+        raise ValueError(f"unknown flow law {p.flow_law!r}")
+    Q1, Q2 = orifice_flows(p, u, p1, p2)
+    pressures = ca.vertcat(p1, p2)
+    relief, check = relief_flow(p, pressures), check_flow(p, pressures)
+    net = check - relief
+    return Q1 + net[0:3], -Q2 + net[3:6], relief, check
+
+
+def plant_pressure_rates(p: ExoParams, q, qd, p1, p2, u, d31=0, d32=0):
+    """Ṗ1, Ṗ2 (each (3,)) [Pa/s] of the simulated machine: :func:`circuit_flows` and D̃31, D̃32."""
+    q_in1, q_in2, _, _ = circuit_flows(p, u, p1, p2)
+    return chamber_pressure_rates(p, q, qd, q_in1 + d31, q_in2 + d32)
 
 
 def actuator_torque(p: ExoParams, q, p1, p2):
@@ -160,7 +223,8 @@ def load_flow_terms(p: ExoParams, q, u_sign_positive, p1, p2):
     h = moment_arm(p, q)
     V1, V2 = chamber_volumes(p, q)
     A1, A2 = ca.DM(p.A1), ca.DM(p.A2)
-    s1, s2 = _sqrt_drops(p, ca.if_else(u_sign_positive, 1, -1), p1, p2)
+    dp1, dp2 = _metering_drops(p, ca.if_else(u_sign_positive, 1, -1), p1, p2)
+    s1, s2 = ca.sqrt(ca.fabs(dp1)), ca.sqrt(ca.fabs(dp2))
     qv = (A1**2 / V1 + A2**2 / V2) * h
     Kq = ca.DM(p.kq1) * A1 / V1 * s1 + ca.DM(p.kq2) * A2 / V2 * s2
     return qv, Kq

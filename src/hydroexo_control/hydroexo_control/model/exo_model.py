@@ -122,6 +122,10 @@ class ExoModel:
         """The same machine carrying a point load on the shank (changes β1 and β5 only)."""
         return ExoModel(self.params.with_shank_load(mass_kg, at_m))
 
+    def __reduce__(self):
+        """Pickled as its parameters (the compiled functions are rebuilt, or taken from the cache)."""
+        return (ExoModel, (self.params,))
+
     def __repr__(self) -> str:
         return f"ExoModel(load={self.params.load_mass:g} kg at {self.params.load_at:g} m)"
 

@@ -12,10 +12,14 @@ import numpy as np
 
 from ..config import readonly_array, Field, check, config_path, load_yaml, read_section
 
-__all__ = ["ExoParams", "BETA_NAMES"]
+__all__ = ["ExoParams", "BETA_NAMES", "FLOW_LAWS"]
 
 #: Base inertial parameters of Property 3, MODEL.md §5 order.
 BETA_NAMES = ("ZZ1", "ZZ2", "ZZ3", "MY3", "MX1", "MX2", "MX3")
+
+#: The plant's valve flow laws (MODEL.md §4): ``orifice`` (flow follows the pressure drop, with a
+#: relief and a check valve per chamber) or ``paper_eq1`` (eq. (1) as written, nothing else).
+FLOW_LAWS = ("orifice", "paper_eq1")
 
 _POS = dict(gt=0.0)
 _LINK = {
@@ -58,11 +62,27 @@ _VALVES = {
     "flow_gain_1_m3_per_s_sqrtPa_V": _VEC3_POS("k_q1 [m^3/(s sqrt(Pa) V)]"),
     "flow_gain_2_m3_per_s_sqrtPa_V": _VEC3_POS("k_q2 [m^3/(s sqrt(Pa) V)]"),
     "input_limit_V": Field("float", "|u| limit [V]", gt=0.0),
+    "flow_law": Field("str", "the plant's valve law: orifice (flow follows the pressure drop, MODEL.md §4) | "
+                      "paper_eq1 (eq. (1) as written: sqrt|dP| with the sign of u, no relief or check valves)",
+                      choices=FLOW_LAWS),
 }
 _HYD = {
     "supply_pressure_Pa": Field("float", "P_s [Pa]", gt=0.0),
     "tank_pressure_Pa": Field("float", "P_r [Pa]", ge=0.0),
     "bulk_modulus_Pa": Field("float", "beta_e [Pa]", gt=0.0),
+    "pressure_sensor_max_Pa": Field("float", "full scale of the chamber pressure sensors: a reading above it "
+                                    "is a sensor fault [Pa]", gt=0.0),
+    "relief_valve": Field("map"),
+    "check_valve": Field("map"),
+}
+_RELIEF = {
+    "crack_pressure_Pa": Field("float", "P_crack: the chamber pressure where the relief valve to tank opens [Pa]",
+                               gt=0.0),
+    "flow_coefficient_m3_per_s_Pa": Field("float", "k_rv: Q = k_rv max(0, P - P_crack) [m^3/(s Pa)]", gt=0.0),
+}
+_CHECK = {
+    "flow_coefficient_m3_per_s_Pa": Field("float", "k_cv: Q = k_cv max(0, P_r - P) from tank [m^3/(s Pa)]",
+                                          gt=0.0),
 }
 _LOAD = {
     "mass_kg": Field("float", "point load on the shank [kg]", ge=0.0, lt=1e3),
@@ -112,6 +132,11 @@ class ExoParams:
     Ps: float              # [Pa]
     Pr: float              # [Pa]
     beta_e: float          # [Pa]
+    p_sensor_max: float    # pressure sensor full scale [Pa]
+    flow_law: str          # the plant's valve law, one of FLOW_LAWS (the controllers always assume (1))
+    P_crack: float         # relief valve crack pressure [Pa]
+    k_relief: float        # relief valve flow coefficient [m^3/(s Pa)]
+    k_check: float         # anti-cavitation check valve flow coefficient [m^3/(s Pa)]
     load_mass: float = 0.0  # point load on the shank [kg]
     load_at: float = 0.0    # its distance from the ankle [m]
 
@@ -138,6 +163,8 @@ class ExoParams:
         cy = read_section(top["cylinders"], _CYL, source, "cylinders.")
         va = read_section(top["valves"], _VALVES, source, "valves.")
         hy = read_section(top["hydraulics"], _HYD, source, "hydraulics.")
+        rv = read_section(hy["relief_valve"], _RELIEF, source, "hydraulics.relief_valve.")
+        cv = read_section(hy["check_valve"], _CHECK, source, "hydraulics.check_valve.")
         ld = read_section(top["shank_load"], _LOAD, source, "shank_load.")
         params = cls(
             g=top["gravity_m_per_s2"],
@@ -156,6 +183,9 @@ class ExoParams:
             kq1=_arr(va["flow_gain_1_m3_per_s_sqrtPa_V"]), kq2=_arr(va["flow_gain_2_m3_per_s_sqrtPa_V"]),
             u_max=va["input_limit_V"],
             Ps=hy["supply_pressure_Pa"], Pr=hy["tank_pressure_Pa"], beta_e=hy["bulk_modulus_Pa"],
+            p_sensor_max=hy["pressure_sensor_max_Pa"], flow_law=va["flow_law"],
+            P_crack=rv["crack_pressure_Pa"], k_relief=rv["flow_coefficient_m3_per_s_Pa"],
+            k_check=cv["flow_coefficient_m3_per_s_Pa"],
             load_mass=ld["mass_kg"], load_at=ld["at_m"],
         )
         params.validate(source)
@@ -174,6 +204,12 @@ class ExoParams:
                   f"must be 0 (the 7-parameter base set of MODEL.md §5 has no MY1, MY2), got {value:g}")
         check(self.Ps > self.Pr, source, "hydraulics.supply_pressure_Pa",
               f"supply pressure P_s = {self.Ps:g} Pa must exceed tank pressure P_r = {self.Pr:g} Pa")
+        check(self.P_crack >= self.Ps, source, "hydraulics.relief_valve.crack_pressure_Pa",
+              f"P_crack = {self.P_crack:g} Pa must be >= P_s = {self.Ps:g} Pa (a chamber relief valve set below "
+              "supply would bleed the supply to tank)")
+        check(self.p_sensor_max > self.P_crack, source, "hydraulics.pressure_sensor_max_Pa",
+              f"sensor full scale {self.p_sensor_max:g} Pa must exceed P_crack = {self.P_crack:g} Pa (a chamber "
+              "held by its relief valve would read as a sensor fault)")
         check(self.L_Gs <= self.L_s * 1.5, source, "links.shank.com_along_m",
               f"COM {self.L_Gs:g} m lies far beyond the shank length {self.L_s:g} m")
         check(self.load_at <= self.L_s, source, "shank_load.at_m",

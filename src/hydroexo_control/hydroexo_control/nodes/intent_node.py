@@ -66,7 +66,7 @@ class IntentNode(Node):
         try:
             meas = measurements_from_msgs(msgs[T.JOINT_STATES], None, msgs[T.WRENCH])
             prev = self.last_ns * 1e-9 if self.last_ns is not None else None
-            validate_measurements(meas, model.params.Ps, prev, model, pressures=False)
+            validate_measurements(meas, model.params.p_sensor_max, prev, model, pressures=False)
         except MeasurementError as exc:
             self.latch.trip(f"rejected sample: {exc}", ns * 1e-9)
             self.hold(ns)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
-from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, PlantTruth, ValveCommand
+from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, PlantReport, PlantTruth, ValveCommand
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -23,8 +23,9 @@ from sensor_msgs.msg import JointState
 
 from ..config import Field
 from ..controllers import nominal_theta_q
-from ..experiments.metrics import run_metrics
+from ..experiments.metrics import hydraulics_metrics, run_metrics
 from ..ros import topics as T
+from ..ros.conversions import plant_report_from_msg
 from ..ros.params import COMMON, read_node_parameters
 from ..ros.run_config import resolve_run
 from ..ros.runtime import hosted_nodes, run_node
@@ -44,7 +45,8 @@ SCHEMA = COMMON | {
 
 _TYPES = {T.JOINT_STATES: JointState, T.ACTUATOR_STATE: ActuatorState, T.WRENCH: WrenchStamped,
           T.PLANT_TRUTH: PlantTruth, T.MOTION_INTENT: MotionIntent, T.VALVE_COMMAND: ValveCommand,
-          T.CONTROLLER_STATE: ControllerState, T.DIAGNOSTICS: DiagnosticArray}
+          T.CONTROLLER_STATE: ControllerState, T.DIAGNOSTICS: DiagnosticArray, T.PLANT_REPORT: PlantReport}
+_DECODED_LIVE = (T.DIAGNOSTICS, T.PLANT_REPORT)  # rare messages, decoded as they come
 
 
 class MonitorNode(Node):
@@ -59,7 +61,7 @@ class MonitorNode(Node):
         # per topic, the CDR bytes in arrival order: bytes are not tracked by the garbage collector,
         # (topic, bytes) tuples would be — 7000 more per second for every full collection to walk
         self.raw: dict[str, list[bytes]] = {topic: [] for topic in _TYPES}
-        self.decoders = {topic: Decoder(typ) for topic, typ in _TYPES.items() if topic != T.DIAGNOSTICS}
+        self.decoders = {topic: Decoder(typ) for topic, typ in _TYPES.items() if topic not in _DECODED_LIVE}
         self.truth_seen = False
         self.f_sq, self.f_n, self.last_ns = [0.0, 0.0, 0.0], 0, None  # running Σ F², count, newest stamp
         self.last_controller_state = None
@@ -68,6 +70,8 @@ class MonitorNode(Node):
         self.final_stamp = None
         self.final_seen_at = None
         self.plant_timing: dict = {}
+        self.plant_events: dict | None = None  # the hydraulic events of the plant's newest report
+        self.plant_flow_law = ""
         self.saturation_count = 0
         self.recorder = None
         if self.p["record_dir"]:
@@ -131,22 +135,25 @@ class MonitorNode(Node):
             sq[1] += fy * fy
             sq[2] += tz * tz
             self.f_n += 1
+        elif topic == T.PLANT_REPORT:
+            if self.plant_timing.get("final") is True:
+                return  # the plant's final report is its account of the run
+            report = deserialize_message(data, PlantReport)
+            self.plant_timing, self.plant_events = plant_report_from_msg(report)
+            self.plant_flow_law = report.flow_law
+            if self.plant_timing["final"] and self.final_stamp is None:
+                # the run's end when no plant truth is published (publish_truth false, or a
+                # driver that reports its end this way): after the last wrench seen
+                if self.plant_timing["fault"] and not self.fault:
+                    self.fault = self.plant_timing["fault"]
+                self.final_stamp = self.last_ns or 0
+                self.final_seen_at = time.monotonic()
+            return
         elif topic == T.DIAGNOSTICS:
             msg = deserialize_message(data, DiagnosticArray)
             for st in msg.status:
-                if st.name == "hydroexo_plant":
-                    if self.plant_timing.get("final") is True:
-                        continue  # the plant's final report is its timing of the run
-                    self.plant_timing = {kv.key: _num(kv.value) for kv in st.values}
-                    if self.plant_timing.get("final") is True and self.final_stamp is None:
-                        # the run's end when no plant truth is published (publish_truth false, or a
-                        # driver that reports its end this way): after the last wrench seen
-                        if st.level == b"\x02" and not self.fault:
-                            self.fault = st.message
-                        self.final_stamp = self.last_ns or 0
-                        self.final_seen_at = time.monotonic()
-                elif st.level == b"\x02" and self.final_stamp is None:  # a controller node's ERROR during the run
-                    self.node_faults.setdefault(st.name, st.message)
+                if st.name != "hydroexo_plant" and st.level == b"\x02" and self.final_stamp is None:
+                    self.node_faults.setdefault(st.name, st.message)  # a controller node's ERROR during the run
             return
         elif topic == T.CONTROLLER_STATE:
             self.last_controller_state = data
@@ -242,8 +249,14 @@ class MonitorNode(Node):
         s = self.series()
         low = self.run.spec.low_level
         theta_nom = nominal_theta_q(self.run.nominal) if low in ("c2", "c3") else None
+        hydraulics = None
+        if self.plant_events is not None:
+            plant_params = self.run.nominal.params  # the machine's constants; flow law as the plant reported it
+            hydraulics = hydraulics_metrics(self.plant_events, plant_params) | {
+                "flow_law": self.plant_flow_law or plant_params.flow_law}
         metrics = run_metrics(self.run.scenario, self.run.spec, s, self.fault or None, theta_nom,
-                              self.saturation_count) if s["t"].size else {"label": self.run.spec.label, "stable": False}
+                              self.saturation_count, hydraulics) if s["t"].size else {"label": self.run.spec.label,
+                                                                                      "stable": False}
         summary = {"scenario": self.run.scenario.name, "description": self.run.scenario.description,
                    "mode": self.run.mode, "interrupted": interrupted, "runs": [metrics],
                    "timing": self.plant_timing, "samples": int(s["t"].size), "node_faults": self.node_faults,
@@ -268,16 +281,6 @@ class MonitorNode(Node):
         self.drain()
         self.finalize(interrupted=self.final_stamp is None)
         self.tap.destroy_node()
-
-
-def _num(v: str):
-    try:
-        return int(v)
-    except ValueError:
-        try:
-            return float(v)
-        except ValueError:
-            return {"True": True, "False": False, "None": None}.get(v, v)
 
 
 def _finite(x):

@@ -3,7 +3,7 @@
 For every sample with all of joint states, actuator state, wrench and motion intent, it publishes
 the valve command and the controller state, stamped like the sample.
 
-Safety: a sample that is not usable (non-finite, wrong length, pressure outside [0, P_s], posture
+Safety: a sample that is not usable (non-finite, wrong length, pressure outside the sensors' range, posture
 outside the workspace, stamp going backwards) latches a fault. While latched, every sample is
 answered with the safe command — u = 0 V, zero valve flow, the cylinders lock — flagged
 ``safe_state``; the fault is logged once and reported on /hydroexo/diagnostics and in the controller
@@ -108,7 +108,7 @@ class MotionNode(Node):
             meas = measurements_from_msgs(msgs[T.JOINT_STATES], msgs[T.ACTUATOR_STATE], msgs[T.WRENCH])
             q_m = q_m_from_intent(msgs[T.MOTION_INTENT])
             prev = self.last_ns * 1e-9 if self.last_ns is not None else None
-            validate_measurements(meas, self.run.nominal.params.Ps, prev, self.run.nominal)
+            validate_measurements(meas, self.run.nominal.params.p_sensor_max, prev, self.run.nominal)
             if not np.all(np.isfinite(q_m)):
                 raise MeasurementError(f"motion intent q_m is not finite: {q_m.tolist()}")
         except MeasurementError as exc:

@@ -3,14 +3,15 @@ from __future__ import annotations
 
 import numpy as np
 from geometry_msgs.msg import WrenchStamped
-from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, PlantTruth, ValveCommand
+from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, PlantReport, PlantTruth, ValveCommand
 from sensor_msgs.msg import JointState
 
 from ..interfaces import JOINT_NAMES, MeasurementError, Measurements
 from .topics import WRENCH_FRAME, set_stamp, stamp_ns
 
 __all__ = ["measurement_msgs", "measurements_from_msgs", "intent_msg", "q_m_from_intent", "valve_command_msg",
-           "u_from_valve_command", "controller_state_msg", "plant_truth_msg"]
+           "u_from_valve_command", "controller_state_msg", "plant_truth_msg",
+           "plant_report_msg", "plant_report_from_msg", "REPORT_EVENT_FIELDS"]
 
 
 def _arr(values, name: str, n: int = 3) -> np.ndarray:
@@ -133,3 +134,45 @@ def plant_truth_msg(ns: int, x_h, x_e, fault: str = "", finished: bool = False,
     m.x_h, m.x_e = _f64(x_h), _f64(x_e)
     m.fault, m.fault_reason, m.finished = bool(fault), fault, bool(finished)
     return m
+
+
+#: PlantReport array field -> the plant's hydraulic-event name (HydraulicEvents / metrics.hydraulics_metrics)
+REPORT_EVENT_FIELDS = {"p_max_pa": "p_max_Pa", "p_min_pa": "p_min_Pa", "time_above_supply_s": "time_above_supply_s",
+                       "relief_open_s": "relief_open_s", "relief_volume_m3": "relief_volume_m3",
+                       "relief_openings": "relief_openings", "check_open_s": "check_open_s",
+                       "check_volume_m3": "check_volume_m3", "check_openings": "check_openings"}
+_REPORT_TIMING = {"steps": "steps", "samples_published": "samples_published", "wall_s": "wall_s",
+                  "rate_hz": "rate_hz", "t_s": "t_s", "commands_received": "commands_received",
+                  "late": "commands_late", "missing": "commands_missing", "stale_ticks": "stale_ticks",
+                  "latency_ms_p50": "latency_ms_p50", "latency_ms_p99": "latency_ms_p99",
+                  "latency_ms_max": "latency_ms_max"}
+
+
+def plant_report_msg(ns: int, final: bool, fault: str, timing: dict, flow_law: str, events: dict,
+                     relief_open) -> PlantReport:
+    """PlantReport stamped ``ns`` from the plant node's timing dict (keys of :data:`_REPORT_TIMING`;
+    missing or None: 0 / NaN) and the plant's hydraulic events ({name: (6,)}); ``relief_open`` (6,) bool."""
+    msg = PlantReport(final=bool(final), fault=fault, mode=str(timing.get("mode", "")), flow_law=flow_law)
+    set_stamp(msg, ns)
+    for key, field in _REPORT_TIMING.items():
+        value = timing.get(key)
+        integer = isinstance(getattr(msg, field), int)
+        if value is None:
+            value = 0 if integer else float("nan")
+        setattr(msg, field, int(value) if integer else float(value))
+    for field, name in REPORT_EVENT_FIELDS.items():
+        values = np.asarray(events[name], dtype=float)
+        setattr(msg, field, values.astype(np.uint32) if field.endswith("openings") else values)
+    msg.relief_open = [bool(b) for b in relief_open]
+    return msg
+
+
+def plant_report_from_msg(msg: PlantReport) -> tuple[dict, dict]:
+    """(timing, events) of a PlantReport: the plant node's timing dict (NaN latencies as None, plus
+    ``mode``, ``final``, ``fault``) and {hydraulic-event name: (6,) array}."""
+    timing = {"mode": msg.mode, "final": bool(msg.final), "fault": msg.fault}
+    for key, field in _REPORT_TIMING.items():
+        value = getattr(msg, field)
+        timing[key] = None if isinstance(value, float) and not np.isfinite(value) else value
+    events = {name: np.asarray(getattr(msg, field), dtype=float) for field, name in REPORT_EVENT_FIELDS.items()}
+    return timing, events

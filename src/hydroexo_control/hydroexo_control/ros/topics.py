@@ -1,15 +1,17 @@
 """Topic names, types and QoS of the hydroexo graph (the hardware contract, see README)."""
 from __future__ import annotations
 
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 __all__ = ["TOPICS", "QOS", "QOS_RECORD", "QOS_PUB", "stamp_ns", "to_stamp", "set_stamp", "JOINT_STATES", "ACTUATOR_STATE", "WRENCH", "PLANT_TRUTH",
+           "PLANT_REPORT", "QOS_LATCHED",
            "MOTION_INTENT", "VALVE_COMMAND", "CONTROLLER_STATE", "DIAGNOSTICS", "CLOCK", "WRENCH_FRAME"]
 
 JOINT_STATES = "/hydroexo/joint_states"          # sensor_msgs/JointState: q [rad], q̇ [rad/s], τ_act [N m]
 ACTUATOR_STATE = "/hydroexo/actuator_state"      # hydroexo_msgs/ActuatorState: P1, P2 [Pa]
 WRENCH = "/hydroexo/wrench"                      # geometry_msgs/WrenchStamped: F_x, F_y [N], τ_z [N m]
 PLANT_TRUTH = "/hydroexo/plant_truth"            # hydroexo_msgs/PlantTruth (simulation only)
+PLANT_REPORT = "/hydroexo/plant_report"          # hydroexo_msgs/PlantReport: timing and hydraulics of the run
 MOTION_INTENT = "/hydroexo/motion_intent"        # hydroexo_msgs/MotionIntent: x_m, q_m, x1, θ̂_F
 VALVE_COMMAND = "/hydroexo/valve_command"        # hydroexo_msgs/ValveCommand: u [V]
 CONTROLLER_STATE = "/hydroexo/controller_state"  # hydroexo_msgs/ControllerState
@@ -22,6 +24,7 @@ TOPICS = {
     ACTUATOR_STATE: "hydroexo_msgs/msg/ActuatorState",
     WRENCH: "geometry_msgs/msg/WrenchStamped",
     PLANT_TRUTH: "hydroexo_msgs/msg/PlantTruth",
+    PLANT_REPORT: "hydroexo_msgs/msg/PlantReport",
     MOTION_INTENT: "hydroexo_msgs/msg/MotionIntent",
     VALVE_COMMAND: "hydroexo_msgs/msg/ValveCommand",
     CONTROLLER_STATE: "hydroexo_msgs/msg/ControllerState",
@@ -36,6 +39,9 @@ QOS_RECORD = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryP
 #: Publishers keep as deep a history, so that a reliable reader that fell behind still gets every
 #: sample (a KEEP_LAST writer overwrites unacknowledged samples once its history is full).
 QOS_PUB = QOS_RECORD
+#: Reports whose newest value is what matters (the plant's report): a late reader gets it too.
+QOS_LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def stamp_ns(header) -> int:
