@@ -71,7 +71,7 @@ def _parse(argv):
     ap.add_argument("--low-level", choices=("c1", "c2", "c3"))
     ap.add_argument("--mode", choices=("lockstep", "realtime"))
     ap.add_argument("--duration", type=float,
-                    help="run length [s] (default: the scenario's; with no --scenario either, 16 s)")
+                    help="run length [s] (default: the scenario's)")
     ap.add_argument("--no-shank-load", action="store_true", help="run a loaded scenario without its load")
     rec = ap.add_mutually_exclusive_group()
     rec.add_argument("--record", type=Path, metavar="DIR", help="bag folder (default: OUT/bag)")
@@ -109,11 +109,6 @@ def _params_file(args, out: Path) -> Path:
             first = load_scenario(args.scenario).runs[0]
             common["high_level"], common["low_level"] = first.high_level or "none", first.low_level
     duration = args.duration
-    if duration is None and args.scenario is None and args.params is None:
-        # The no-argument default: FARC+C2 on Set3 for four periods of the human motion (16 s). At
-        # 17.85 s this combination takes the knee's rod chamber past P_s and the plant stops — a
-        # result of the model (README, "Why runs fault"), not what a first run should show.
-        duration = 16.0
     for key, value in (("high_level", args.high_level), ("low_level", args.low_level), ("mode", args.mode),
                        ("duration_s", duration)):
         if value is not None:

@@ -1,10 +1,13 @@
 """The plant: eq. (1) of the paper integrated over each control period with the valve command held.
 
-State x = [q (rad), q̇ (rad/s), P1 (Pa), P2 (Pa)] (12,). The human motion x_h(t) and the lumped
-disturbances D̃1 (N, N, N m), D̃2 (N m), D̃31, D̃32 (m^3/s) are functions of time. The step is a
-fixed-step classical Runge–Kutta (RK4) of ``substeps`` steps per control period, compiled into one
-CasADi function from :mod:`hydroexo_control.model.equations` (the same expressions the
-controllers' design model uses).
+State x = [q (rad), q̇ (rad/s), P1 (Pa), P2 (Pa)] (12,). The valves follow the machine's
+``flow_law`` (MODEL.md §4): the orifice law with a relief and a check valve per chamber (default),
+or eq. (1) as written. The human motion x_h(t) and the lumped disturbances D̃1 (N, N, N m),
+D̃2 (N m), D̃31, D̃32 (m^3/s) are functions of time; a shank load can be attached mid-run (Set4,
+MODEL.md §7). The step is a fixed-step classical Runge–Kutta (RK4) of ``substeps`` steps per
+control period, compiled into one CasADi function from :mod:`hydroexo_control.model.equations`
+(the same expressions the controllers' design model uses), which also keeps the run's
+:class:`HydraulicEvents`. The plant faults only on states no machine reaches.
 """
 from __future__ import annotations
 

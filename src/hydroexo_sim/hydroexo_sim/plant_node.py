@@ -72,7 +72,7 @@ class PlantNode(Node):
         self.pub_truth = pub(PlantTruth, T.PLANT_TRUTH)
         self.pub_diag = pub(DiagnosticArray, T.DIAGNOSTICS)
         self.pub_report = self.create_publisher(PlantReport, T.PLANT_REPORT, T.QOS_LATCHED)
-        self.relief_was_open = False
+        self.relief_was_open = np.zeros(6, dtype=bool)  # which relief valves were open after the last step
         self.pub_clock = self.create_publisher(ClockMsg, T.CLOCK, 10) if self.run.mode == "lockstep" else None
         # the loop's messages travel as CDR bytes (ros/wire.py): no rclpy message objects per sample
         wire.subscribe(self, {T.VALVE_COMMAND: ValveCommand}, lambda _topic, msg: self.on_command(msg), T.QOS)
@@ -205,8 +205,9 @@ class PlantNode(Node):
             return
         self.k += 1
         self.publish_sample()
-        if self.plant.relief_open.any() != self.relief_was_open:  # say so at once, not at the next report
-            self.relief_was_open = not self.relief_was_open
+        relief = self.plant.relief_open
+        if (relief != self.relief_was_open).any():  # a relief valve opened or closed: say so at once
+            self.relief_was_open = relief
             self.publish_reports()
 
     def realtime_tick(self):
