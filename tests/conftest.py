@@ -2,7 +2,7 @@
 import pytest
 
 from hydroexo_control.controllers import ControllerGains
-from hydroexo_control.model import ExoModel
+from hydroexo_sim.model import ExoModel
 
 
 @pytest.fixture(scope="session")

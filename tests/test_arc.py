@@ -7,7 +7,7 @@ import pytest
 from hydroexo_control.controllers import ArcController, nominal_theta_q
 from hydroexo_control.controllers.arc import arc_kernel, pack_gains
 from hydroexo_control.controllers.differentiator import DesiredTrajectory
-from hydroexo_control.interfaces import Measurements
+from hydroexo_sim.interfaces import Measurements
 
 RNG = np.random.default_rng(35)
 

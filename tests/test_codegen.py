@@ -3,8 +3,8 @@ import casadi as ca
 import numpy as np
 
 from hydroexo_control.controllers.arc import arc_kernel
-from hydroexo_control.model import ExoModel
-from hydroexo_control.model.codegen import BufferedFunction, compiled
+from hydroexo_sim.model import ExoModel
+from hydroexo_sim.model.codegen import BufferedFunction, compiled
 from hydroexo_sim import plant as plant_module
 
 
@@ -54,8 +54,8 @@ def test_buffered_call_returns_a_copy():
 def test_numpy_function_equals_the_casadi_call_for_every_model_function():
     """ExoModel calls its functions through NumpyFunction buffers; each output must be exactly the
     DM result, with matrices in the right (column-major) order and sparse outputs densified."""
-    from hydroexo_control.model.codegen import NumpyFunction
-    from hydroexo_control.model.exo_model import _Callers, compiled as model_functions
+    from hydroexo_sim.model.codegen import NumpyFunction
+    from hydroexo_sim.model.exo_model import _Callers, compiled as model_functions
 
     fns = model_functions(ExoModel.default().params)
     rng = np.random.default_rng(5)

@@ -5,10 +5,10 @@ from pathlib import Path
 import pytest
 
 from hydroexo_control.bringup import _validate
-from hydroexo_control.config import ConfigError
+from hydroexo_sim.config import ConfigError
 from hydroexo_control.controllers import ControllerGains
-from hydroexo_control.experiments.scenario import load_scenario
-from hydroexo_control.model import ExoParams
+from hydroexo_control.runs.scenario import load_scenario
+from hydroexo_sim.model import ExoParams
 
 CORPUS = sorted((Path(__file__).parent / "data" / "broken").glob("*.yaml"))
 LOADERS = {"exo": ExoParams.from_yaml, "gains": ControllerGains.from_yaml, "scenario": load_scenario,

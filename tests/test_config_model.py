@@ -5,8 +5,8 @@ import dataclasses
 import pytest
 import yaml
 
-from hydroexo_control.config import ConfigError, config_path, load_yaml
-from hydroexo_control.model import ExoModel, ExoParams
+from hydroexo_sim.config import ConfigError, config_path, load_yaml
+from hydroexo_sim.model import ExoModel, ExoParams
 
 GOOD = load_yaml(config_path("exoskeleton.yaml"))
 

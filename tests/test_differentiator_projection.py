@@ -7,7 +7,7 @@ from scipy.integrate import solve_ivp
 
 from hydroexo_control.controllers.differentiator import OutputDifferentiator, quadruple_pole_gains
 from hydroexo_control.controllers.projection import proj, projected_euler_step
-from hydroexo_control.signals import JointSinusoid
+from hydroexo_sim.signals import JointSinusoid
 
 
 def test_gains_place_a_quadruple_pole():

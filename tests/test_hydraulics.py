@@ -6,9 +6,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from hydroexo_control.model import ExoModel
-from hydroexo_control.model import equations as eq
-from hydroexo_control.signals import Disturbance, HumanMotion, JointSinusoid
+from hydroexo_sim.model import ExoModel
+from hydroexo_sim.model import equations as eq
+from hydroexo_sim.signals import Disturbance, HumanMotion, JointSinusoid
 from hydroexo_sim import HydraulicExoPlant, PlantDisturbances
 
 STILL = JointSinusoid(amplitude=(0.0, 0.0, 0.0))
@@ -163,7 +163,7 @@ def test_the_hydraulic_report_counts_openings_and_extremes(model):
     assert ev["time_above_supply_s"][4] == pytest.approx(0.3, abs=1e-9)  # it started above P_s
     assert 0.2 < ev["relief_open_s"][4] < 0.3
     assert plant.relief_open[4] and plant.relief_open.sum() == 1
-    from hydroexo_control.experiments.metrics import hydraulics_metrics
+    from hydroexo_control.runs.metrics import hydraulics_metrics
 
     h = hydraulics_metrics(ev, model.params)
     assert h["relief_openings"] == 1 and h["per_chamber"]["knee"]["chamber2"]["relief_openings"] == 1

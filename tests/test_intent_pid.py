@@ -6,7 +6,7 @@ import pytest
 
 from hydroexo_control.controllers import MotionIntentController, PidController
 from hydroexo_control.controllers.differentiator import DesiredTrajectory
-from hydroexo_control.interfaces import Measurements
+from hydroexo_sim.interfaces import Measurements
 
 Q0 = np.array([-2.0, 0.5, 0.0])
 

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from hydroexo_control.model import BETA_NAMES, ExoParams, WorkspaceError
+from hydroexo_sim.model import BETA_NAMES, ExoParams, WorkspaceError
 
 RNG = np.random.default_rng(20261213)
 

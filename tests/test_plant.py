@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from hydroexo_control.model import ExoModel
-from hydroexo_control.signals import Disturbance, HumanMotion, JointSinusoid
+from hydroexo_sim.model import ExoModel
+from hydroexo_sim.signals import Disturbance, HumanMotion, JointSinusoid
 from hydroexo_sim import HydraulicExoPlant, MeasurementNoise, PlantDisturbances, PlantFault
 
 
@@ -127,7 +127,7 @@ def test_human_motion_samples_are_the_model_contact_poses(model):
     """HumanMotion.sample goes through ExoModel.contact_poses, a compiled map in fixed-size chunks:
     the same numbers as contact_pose one posture at a time, for any count of times (a partial
     chunk, several, exactly one)."""
-    from hydroexo_control.model.exo_model import _POSE_CHUNK
+    from hydroexo_sim.model.exo_model import _POSE_CHUNK
 
     human = HumanMotion(JointSinusoid(), model)
     for n in (1, 7, _POSE_CHUNK, 2 * _POSE_CHUNK + 5):
@@ -144,7 +144,7 @@ def test_the_steps_compiled_state_test_accepts_exactly_what_check_accepts(model)
     (MODEL.md §4: reported, not a fault)."""
     import casadi as ca
 
-    from hydroexo_control.model import equations as eq
+    from hydroexo_sim.model import equations as eq
     from hydroexo_sim import plant as plant_module
 
     tiny = ExoModel(dataclasses.replace(model.params, Vh2=np.array([2.0e-5, 2.0e-6, 8.4e-5])))

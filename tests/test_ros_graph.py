@@ -73,7 +73,7 @@ def test_lockstep_equals_the_batch_runner_on_a_run_that_opens_a_relief_valve(tmp
     import shutil
 
     from hydroexo_control.bag import read_bag
-    from hydroexo_control.model import ExoModel
+    from hydroexo_sim.model import ExoModel
 
     config = tmp_path / "config"
     shutil.copytree(ROOT / "config", config)

@@ -191,7 +191,7 @@ def test_stale_intent_makes_the_motion_node_command_zero_flow(tmp_path):
                          and h.node.count_publishers(T.MOTION_INTENT) >= 1, 60)
             t0 = time.monotonic()
             h.spin_until(lambda: time.monotonic() - t0 > 1.0)
-            plant = procs.start(["-m", "hydroexo_sim.plant_node", *args], env)
+            plant = procs.start(["-m", "hydroexo_control.nodes.plant_node", *args], env)
             h.spin_until(lambda: plant.poll() is not None, 120)  # collect while it runs
             h.spin_until(lambda: any(s.name == "hydroexo_motion" and "stale" in s.message for s in h.diag), 10)
             for _ in range(20):
@@ -233,7 +233,7 @@ def test_realtime_plant_closes_the_valves_when_commands_stop(tmp_path):
 
         h.node.create_subscription(JointState, T.JOINT_STATES, answer, T.QOS)
         try:
-            plant = procs.start(["-m", "hydroexo_sim.plant_node", "--ros-args", "--params-file", str(params)], env)
+            plant = procs.start(["-m", "hydroexo_control.nodes.plant_node", "--ros-args", "--params-file", str(params)], env)
             h.spin_until(lambda: plant.poll() is not None, 60)
             for _ in range(10):
                 h.ex.spin_once(timeout_sec=0.05)

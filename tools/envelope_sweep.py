@@ -15,8 +15,8 @@ import math
 from concurrent.futures import ProcessPoolExecutor
 
 from hydroexo_control.experiments import RunSpec, load_scenario, simulate
-from hydroexo_control.model import ExoModel
-from hydroexo_control.signals import Disturbance, JointSinusoid
+from hydroexo_sim.model import ExoModel
+from hydroexo_sim.signals import Disturbance, JointSinusoid
 
 AMPLITUDES = (0.1, 0.15, 0.2, 0.25, 0.3)
 OMEGAS = (math.pi / 2, 2.3, math.pi)

@@ -27,8 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .experiments import RunSpec, load_scenario
-from .experiments.runner import build_rig, scenario_gains
+from .runs import RunSpec, build_rig, load_scenario, scenario_gains
 from .nodes.compose import COMPONENTS, LOOP
 from .realtime import fifo_priority
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import yaml
 
-from .config import ConfigError, config_path, load_yaml
+from hydroexo_sim.config import ConfigError, config_path, load_yaml
 from .nodes.compose import COMPONENTS, LOOP
 from .realtime import RT_PRIORITY_ENV, CpuWakeupLatency
 
@@ -104,7 +104,7 @@ def _params_file(args, out: Path) -> Path:
         common["scenario"] = args.scenario
         if args.high_level is None and args.low_level is None:
             # a scenario alone: take its first run's controllers
-            from .experiments.scenario import load_scenario
+            from .runs.scenario import load_scenario
 
             first = load_scenario(args.scenario).runs[0]
             common["high_level"], common["low_level"] = first.high_level or "none", first.low_level
@@ -384,7 +384,7 @@ def _stamp_ns(msg) -> int:
 def _validate(params: Path) -> None:
     """Fail before starting anything if the common parameters do not describe a valid run."""
     from .ros.params import COMMON
-    from .config import read_section
+    from hydroexo_sim.config import read_section
     from .ros.run_config import resolve_run
 
     data = load_yaml(params)

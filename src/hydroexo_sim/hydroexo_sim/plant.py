@@ -17,11 +17,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from hydroexo_control.interfaces import Measurements
-from hydroexo_control.model import ExoModel
-from hydroexo_control.model import equations as eq
-from hydroexo_control.model.codegen import BufferedFunction, compiled
-from hydroexo_control.signals import Disturbance
+from .interfaces import Measurements
+from .model import ExoModel
+from .model import equations as eq
+from .model.codegen import BufferedFunction, compiled
+from .signals import Disturbance
 
 __all__ = ["HydraulicExoPlant", "HydraulicEvents", "PlantDisturbances", "PlantFault", "MeasurementNoise", "PlantTruth",
            "with_substeps"]

@@ -32,11 +32,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..interfaces import Measurements
-from ..model import ExoModel
-from ..model import equations as eq
-from ..model.codegen import BufferedFunction, compiled
-from ..model.exo_model import _geometry_key
+from hydroexo_sim.interfaces import Measurements
+from hydroexo_sim.model import ExoModel
+from hydroexo_sim.model import equations as eq
+from hydroexo_sim.model.codegen import BufferedFunction, compiled
+from hydroexo_sim.model.exo_model import _geometry_key
 from .differentiator import DesiredTrajectory
 from .gains import N_THETA_Q, ArcGains
 from .types import LowLevelOutput, saturate

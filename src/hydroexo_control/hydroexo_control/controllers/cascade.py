@@ -8,8 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..interfaces import Measurements
-from ..model import ExoModel
+from hydroexo_sim.interfaces import Measurements
+from hydroexo_sim.model import ExoModel
 from .arc import ArcController
 from .differentiator import DesiredTrajectory, OutputDifferentiator
 from .gains import ControllerGains

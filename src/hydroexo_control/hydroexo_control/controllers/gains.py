@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import readonly_array, ConfigError, Field, check, config_path, load_yaml, read_section
+from hydroexo_sim.config import readonly_array, ConfigError, Field, check, config_path, load_yaml, read_section
 
 __all__ = ["ControllerGains", "IntentGains", "PidGains", "ArcGains", "N_THETA_Q", "THETA_Q_NAMES", "deep_merge"]
 

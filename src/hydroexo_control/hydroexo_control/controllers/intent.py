@@ -9,8 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..interfaces import Measurements
-from ..model import ExoModel, WorkspaceError
+from hydroexo_sim.interfaces import Measurements
+from hydroexo_sim.model import ExoModel, WorkspaceError
 from .gains import IntentGains
 from .projection import projected_euler_step
 

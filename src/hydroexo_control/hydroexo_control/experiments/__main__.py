@@ -20,13 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import ConfigError
-from ..model import ExoModel
-from ..model.params import FLOW_LAWS
+from hydroexo_sim.config import ConfigError
+from hydroexo_sim.model import ExoModel
+from hydroexo_sim.model.params import FLOW_LAWS
 from .claims import evaluate_claims
-from .metrics import add_load_change_metrics
+from ..runs.metrics import add_load_change_metrics
 from .runner import ProgressLine, scenario_gains, simulate
-from .scenario import load_scenario, scenario_names
+from ..runs.scenario import load_scenario, scenario_names
 
 __all__ = ["main", "run_scenarios"]
 

@@ -1,3 +1,3 @@
-"""rclpy nodes of the controller side: intent (high level), motion (differentiator + low level),
-monitor (status, recording, summary). Each wraps the pure objects of :mod:`hydroexo_control.controllers`.
-The plant node lives in :mod:`hydroexo_sim.plant_node`."""
+"""The rclpy nodes, thin adapters around pure objects: plant (the simulator of :mod:`hydroexo_sim`,
+a stand-in for the hardware driver), intent (high level), motion (differentiator + low level),
+monitor (status, recording, summary); :mod:`.compose` hosts several in one process."""

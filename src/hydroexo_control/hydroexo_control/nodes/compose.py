@@ -17,7 +17,7 @@ COMPONENTS = {
     "monitor": ("hydroexo_control.nodes.monitor_node", "MonitorNode", "hydroexo_monitor"),
     "motion": ("hydroexo_control.nodes.motion_node", "MotionNode", "hydroexo_motion"),
     "intent": ("hydroexo_control.nodes.intent_node", "IntentNode", "hydroexo_intent"),
-    "plant": ("hydroexo_sim.plant_node", "PlantNode", "hydroexo_plant"),
+    "plant": ("hydroexo_control.nodes.plant_node", "PlantNode", "hydroexo_plant"),
 }
 #: the control loop's critical path, in order: plant -> intent -> motion -> plant
 LOOP = ("plant", "intent", "motion")

@@ -22,9 +22,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from std_srvs.srv import Trigger
 
 from ..controllers.intent import IntentOutput
-from ..experiments.runner import build_intent
-from ..interfaces import MeasurementError, validate_measurements
-from ..model import WorkspaceError
+from ..runs.rig import build_intent
+from ..validation import MeasurementError, validate_measurements
+from hydroexo_sim.model import WorkspaceError
 from ..ros import topics as T
 from ..ros.conversions import intent_msg, measurements_from_msgs
 from ..ros.params import COMMON, read_node_parameters
@@ -41,7 +41,7 @@ class IntentNode(Node):
         super().__init__("hydroexo_intent", automatically_declare_parameters_from_overrides=True)
         self.p = read_node_parameters(self, COMMON)
         self.run = resolve_run(self.p)
-        self.intent = build_intent(self.run.scenario, self.run.spec, self.run.gains, self.run.nominal)
+        self.intent = build_intent(self.run.spec, self.run.gains, self.run.nominal)
         self.finished, self.exit_code = False, 0
         self.active = False
         self.sync = StampSynchronizer((T.JOINT_STATES, T.WRENCH))  # the high level needs no pressures

@@ -21,9 +21,10 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
-from ..config import Field
+from hydroexo_sim.config import Field
 from ..controllers import nominal_theta_q
-from ..experiments.metrics import hydraulics_metrics, run_metrics
+from ..runs.metrics import hydraulics_metrics, run_metrics
+from ..runs.record import series_from_samples
 from ..ros import topics as T
 from ..ros.conversions import plant_report_from_msg
 from ..ros.params import COMMON, read_node_parameters
@@ -193,23 +194,12 @@ class MonitorNode(Node):
                 slot["x_h"], slot["x_e"] = np.array(msg.x_h), np.array(msg.x_e)
 
     def series(self) -> dict:
+        """The run's record from the samples seen (the batch runner's record, :mod:`..runs.record`)."""
         keys = ("q", "p1", "p2", "f", "u", "q_ref", "theta_q", "theta_o", "x_h", "x_e")
         need = keys + (("x_m", "theta_f") if self.run.spec.high_level is not None else ())
         if not self.truth_seen:  # a hardware driver publishes no ground truth
             need = tuple(k for k in need if k not in ("x_h", "x_e"))
-        stamps = sorted(ns for ns, s in self.samples.items() if all(k in s for k in need))
-        out = {"t": np.array([ns * 1e-9 for ns in stamps])}
-        for k in keys + ("x_m", "theta_f"):
-            width = 6 if k == "theta_f" else 17 if k in ("theta_q", "theta_o") else 3
-            if k in need:
-                out[k] = np.array([self.samples[ns][k] for ns in stamps]).reshape(len(stamps), width)
-            else:
-                out[k] = np.full((len(stamps), width), np.nan)
-        if self.run.mode == "realtime" and stamps:  # wall-clock stamps: time from the first sample
-            out["t"] = out["t"] - out["t"][0]
-        if self.run.scenario.reference == "trajectory":  # Set1: error against x_2d (as the batch runner)
-            out["q_ref"] = self.run.scenario.trajectory.sample(out["t"]).T.reshape(len(stamps), 3)
-        return out
+        return series_from_samples(self.run.scenario, self.samples, need, relative_time=self.run.mode == "realtime")
 
     # ------------------------------------------------------------------ status and end
     def print_status(self):

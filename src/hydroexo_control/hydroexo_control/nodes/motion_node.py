@@ -26,10 +26,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from ..config import Field
+from hydroexo_sim.config import Field
 from ..controllers import ArcController
 from ..controllers.cascade import MotionController
-from ..interfaces import MeasurementError, validate_measurements
+from ..validation import MeasurementError, validate_measurements
 from ..ros import topics as T
 from ..ros.conversions import controller_state_msg, measurements_from_msgs, q_m_from_intent, valve_command_msg
 from ..ros.params import COMMON, read_node_parameters

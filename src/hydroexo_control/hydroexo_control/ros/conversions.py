@@ -6,7 +6,8 @@ from geometry_msgs.msg import WrenchStamped
 from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, PlantReport, PlantTruth, ValveCommand
 from sensor_msgs.msg import JointState
 
-from ..interfaces import JOINT_NAMES, MeasurementError, Measurements
+from hydroexo_sim.interfaces import JOINT_NAMES, Measurements
+from ..validation import MeasurementError
 from .topics import WRENCH_FRAME, set_stamp, stamp_ns
 
 __all__ = ["measurement_msgs", "measurements_from_msgs", "intent_msg", "q_m_from_intent", "valve_command_msg",

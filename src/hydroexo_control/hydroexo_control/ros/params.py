@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from ..config import ConfigError, Field, check_value
+from hydroexo_sim.config import ConfigError, Field, check_value
 
 __all__ = ["COMMON", "read_node_parameters", "params_file_from_argv"]
 

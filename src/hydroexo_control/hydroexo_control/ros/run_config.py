@@ -4,11 +4,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import ConfigError
+from hydroexo_sim.config import ConfigError
+from hydroexo_sim.model import ExoModel
+
 from ..controllers import ControllerGains
-from ..experiments.runner import scenario_gains
-from ..experiments.scenario import RunSpec, Scenario, load_scenario
-from ..model import ExoModel
+from ..runs import RunSpec, Scenario, load_scenario, scenario_gains
 
 __all__ = ["RunConfig", "resolve_run", "run_label"]
 

@@ -24,19 +24,19 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from hydroexo_control.config import Field
-from hydroexo_control.experiments.runner import build_plant
-from hydroexo_control.ros import topics as T
-from hydroexo_control.interfaces import CHAMBER_NAMES
-from hydroexo_control.ros.conversions import measurement_msgs, plant_report_msg, plant_truth_msg, u_from_valve_command
-from hydroexo_control.ros.params import COMMON, read_node_parameters
-from hydroexo_control.ros.run_config import resolve_run
-from hydroexo_control.ros.runtime import run_node
-from hydroexo_control.ros.safety import diagnostics
-from hydroexo_control.ros import wire
-from hydroexo_control.ros.wire import WireMessage
+from hydroexo_sim import PlantFault
+from hydroexo_sim.config import Field
+from hydroexo_sim.interfaces import CHAMBER_NAMES
 
-from .plant import PlantFault
+from ..ros import topics as T
+from ..ros import wire
+from ..ros.conversions import measurement_msgs, plant_report_msg, plant_truth_msg, u_from_valve_command
+from ..ros.params import COMMON, read_node_parameters
+from ..ros.run_config import resolve_run
+from ..ros.runtime import run_node
+from ..ros.safety import diagnostics
+from ..ros.wire import WireMessage
+from ..runs.rig import build_plant
 
 SCHEMA = COMMON | {
     "min_subscribers": Field("int", "joint_states subscribers to wait for before starting", ge=0, default=3),

@@ -1,37 +1,13 @@
-"""What crosses the boundary between the machine (plant or hardware driver) and the controllers.
-
-A hardware driver must provide exactly :class:`Measurements` and accept a valve command u [V];
-the ROS messages of the node graph carry the same fields (see README, "Hardware contract").
-"""
+"""What the controllers accept as a measurement: a sample they must not act on is refused, named."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Measurements", "JOINT_NAMES", "CHAMBER_NAMES", "MeasurementError", "validate_measurements"]
+from hydroexo_sim.interfaces import Measurements
 
-JOINT_NAMES = ("ankle", "knee", "hip")
-#: The order of per-chamber arrays (hydraulic reports): chamber 1 (piston side, A1) of each joint, then chamber 2.
-CHAMBER_NAMES = tuple(f"{joint}.chamber{c}" for c in (1, 2) for joint in JOINT_NAMES)
-
-
-@dataclass(frozen=True)
-class Measurements:
-    """One sample of what a real exoskeleton measures, all (3,) float arrays, SI units.
-
-    t: sample time [s]; q: joint angles [rad] (ankle, knee, hip); qd: encoder velocity [rad/s];
-    p1, p2: absolute chamber pressures [Pa]; f_hm: interaction wrench at the back plate
-    [F_x (N), F_y (N), τ_z (N m)] in the world frame (MODEL.md §3).
-    """
-
-    t: float
-    q: np.ndarray
-    qd: np.ndarray
-    p1: np.ndarray
-    p2: np.ndarray
-    f_hm: np.ndarray
+__all__ = ["MeasurementError", "validate_measurements"]
 
 
 class MeasurementError(ValueError):

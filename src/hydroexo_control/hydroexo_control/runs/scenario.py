@@ -4,9 +4,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..config import ConfigError, Field, check, config_path, load_yaml, read_section
+from hydroexo_sim.config import ConfigError, Field, check, config_path, load_yaml, read_section
 from ..controllers.cascade import HIGH_LEVELS, LOW_LEVELS
-from ..signals import Disturbance, JointSinusoid
+from hydroexo_sim.signals import Disturbance, JointSinusoid
 
 __all__ = ["Scenario", "RunSpec", "load_scenario", "scenario_names"]
 

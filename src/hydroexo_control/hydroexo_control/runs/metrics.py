@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from ..interfaces import CHAMBER_NAMES
+from hydroexo_sim.interfaces import CHAMBER_NAMES
 
 __all__ = ["run_metrics", "rms", "peak", "hydraulics_metrics", "load_change_metrics",
            "add_load_change_metrics"]
