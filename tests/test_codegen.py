@@ -3,9 +3,9 @@ import casadi as ca
 import numpy as np
 
 from hydroexo_control.controllers.arc import arc_kernel
+from hydroexo_sim import plant as plant_module
 from hydroexo_sim.model import ExoModel
 from hydroexo_sim.model.codegen import BufferedFunction, compiled
-from hydroexo_sim import plant as plant_module
 
 
 def _random_inputs(f, rng, n=20):
@@ -55,7 +55,8 @@ def test_numpy_function_equals_the_casadi_call_for_every_model_function():
     """ExoModel calls its functions through NumpyFunction buffers; each output must be exactly the
     DM result, with matrices in the right (column-major) order and sparse outputs densified."""
     from hydroexo_sim.model.codegen import NumpyFunction
-    from hydroexo_sim.model.exo_model import _Callers, compiled as model_functions
+    from hydroexo_sim.model.exo_model import _Callers
+    from hydroexo_sim.model.exo_model import compiled as model_functions
 
     fns = model_functions(ExoModel.default().params)
     rng = np.random.default_rng(5)

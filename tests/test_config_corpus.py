@@ -5,9 +5,9 @@ from pathlib import Path
 import pytest
 
 from hydroexo_control.bringup import _validate
-from hydroexo_sim.config import ConfigError
 from hydroexo_control.controllers import ControllerGains
 from hydroexo_control.runs.scenario import load_scenario
+from hydroexo_sim.config import ConfigError
 from hydroexo_sim.model import ExoParams
 
 CORPUS = sorted((Path(__file__).parent / "data" / "broken").glob("*.yaml"))

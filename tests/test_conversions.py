@@ -7,8 +7,8 @@ from hydroexo_control.controllers.cascade import MotionCommand
 from hydroexo_control.controllers.differentiator import DesiredTrajectory
 from hydroexo_control.controllers.intent import IntentOutput
 from hydroexo_control.controllers.types import LowLevelOutput
-from hydroexo_sim.interfaces import Measurements
 from hydroexo_control.ros import conversions as C
+from hydroexo_sim.interfaces import Measurements
 
 
 def _same(a, b, path=""):

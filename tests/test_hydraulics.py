@@ -6,10 +6,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from hydroexo_sim import HydraulicExoPlant, PlantDisturbances
 from hydroexo_sim.model import ExoModel
 from hydroexo_sim.model import equations as eq
 from hydroexo_sim.signals import Disturbance, HumanMotion, JointSinusoid
-from hydroexo_sim import HydraulicExoPlant, PlantDisturbances
 
 STILL = JointSinusoid(amplitude=(0.0, 0.0, 0.0))
 
@@ -125,7 +125,7 @@ def _balance(model, plant, steps, u_of_t):
         P.append(np.concatenate([s["p1"], s["p2"]]))
 
     sample()
-    for k in range(steps):
+    for _ in range(steps):
         plant.step(u_of_t(plant.t))
         sample()
     V, P = np.array(V), np.array(P)

@@ -4,10 +4,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hydroexo_sim.config import ConfigError
 from hydroexo_control.experiments import RunSpec, load_scenario, simulate
-from hydroexo_control.runs.metrics import load_change_metrics
 from hydroexo_control.runs import build_plant, scenario_gains
+from hydroexo_control.runs.metrics import load_change_metrics
+from hydroexo_sim.config import ConfigError
 
 
 def test_attaching_the_load_changes_beta1_and_beta5_only_and_keeps_the_motion_continuous(model):

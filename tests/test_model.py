@@ -204,7 +204,7 @@ def test_rigid_body_energy_balance_under_known_torque(model):
     E1 = 0.5 * qd @ model.mass_matrix(q) @ qd + model.potential_energy(q)
     assert abs(q - [-2.0, 0.5, 0.0]).max() > 0.05, "the test motion should be non-trivial"
     assert abs(work) > 1.0
-    assert E1 - E0 == pytest.approx(work, rel=1e-7, abs=1e-9)
+    assert pytest.approx(work, rel=1e-7, abs=1e-9) == E1 - E0
 
 
 def test_cylinder_geometry(model):

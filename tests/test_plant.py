@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
+from hydroexo_sim import HydraulicExoPlant, MeasurementNoise, PlantDisturbances, PlantFault
 from hydroexo_sim.model import ExoModel
 from hydroexo_sim.signals import Disturbance, HumanMotion, JointSinusoid
-from hydroexo_sim import HydraulicExoPlant, MeasurementNoise, PlantDisturbances, PlantFault
 
 
 def make_plant(model, trajectory=JointSinusoid(), **kw):
@@ -144,8 +144,8 @@ def test_the_steps_compiled_state_test_accepts_exactly_what_check_accepts(model)
     (MODEL.md §4: reported, not a fault)."""
     import casadi as ca
 
-    from hydroexo_sim.model import equations as eq
     from hydroexo_sim import plant as plant_module
+    from hydroexo_sim.model import equations as eq
 
     tiny = ExoModel(dataclasses.replace(model.params, Vh2=np.array([2.0e-5, 2.0e-6, 8.4e-5])))
     for m in (model, tiny):

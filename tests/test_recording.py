@@ -17,11 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from rclpy.serialization import serialize_message
-
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, PlantTruth, ValveCommand
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
 from hydroexo_control.bag import bag_info, read_bag

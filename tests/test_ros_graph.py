@@ -12,7 +12,6 @@ import yaml
 from hydroexo_control.experiments import RunSpec, load_scenario, simulate
 from ros_helpers import ROOT, Procs, alive, ros_env
 
-
 KEYS = ("force_rms", "force_peak", "force_rms_last_period", "track_rms", "track_peak", "u_peak", "theta_q_final",
         "theta_q_observer_final", "theta_f_final")
 

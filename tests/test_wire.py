@@ -22,7 +22,6 @@ from hydroexo_control.controllers.intent import IntentOutput
 from hydroexo_control.ros import conversions as C
 from hydroexo_control.ros.topics import set_stamp, stamp_ns
 from hydroexo_control.ros.wire import Decoder, WireMessage, decode, encode
-
 from test_conversions import _cmd, _meas
 
 TYPES = (JointState, WrenchStamped, ActuatorState, ControllerState, MotionIntent, PlantTruth, ValveCommand)

@@ -2,7 +2,7 @@
 # Bootstrap the project venv (.venv/) from nothing, idempotently.
 #
 #   1. .venv/ with the machine's python3 (3.11 expected; the ROS 2 Jazzy wheels cover 3.10-3.13)
-#   2. pinned deps: pip install -r requirements/runtime.txt -r requirements/build.txt
+#   2. pinned deps: pip install -r requirements/{runtime,build,dev}.txt
 #                   -c requirements/constraints.txt
 #   3. src/hydroexo_msgs (ament_cmake + rosidl) configured/built in build/hydroexo_msgs and
 #      installed into the venv prefix (see shared ROS_FROM_PYPI.md)
@@ -90,12 +90,12 @@ PY_MM="$("$VPY" -c 'import sys; print("%d.%d" % sys.version_info[:2])')"
 SITE="$VENV/lib/python$PY_MM/site-packages"
 
 # ---------------------------------------------------------------------------------- 2. deps
-deps_hash="$(hash_files "$REQ/runtime.txt" "$REQ/build.txt" "$REQ/constraints.txt"; echo "$PY_MM")"
+deps_hash="$(hash_files "$REQ/runtime.txt" "$REQ/build.txt" "$REQ/dev.txt" "$REQ/constraints.txt"; echo "$PY_MM")"
 deps_hash="$(printf '%s' "$deps_hash" | sha256sum | cut -c1-64)"
 if stamp_ok deps "$deps_hash"; then
   say "deps: up to date"
 else
-  pip_args=(install --no-input -r "$REQ/runtime.txt" -r "$REQ/build.txt")
+  pip_args=(install --no-input -r "$REQ/runtime.txt" -r "$REQ/build.txt" -r "$REQ/dev.txt")
   if [ -f "$REQ/constraints.txt" ]; then
     pip_args+=(-c "$REQ/constraints.txt")
     say "deps: installing pinned dependencies (requirements/*.txt + constraints.txt) ..."

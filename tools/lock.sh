@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerate requirements/constraints.txt: exact name==version pins of every distribution the venv
-# holds (the full transitive closure of requirements/runtime.txt + requirements/build.txt).
+# holds (the full transitive closure of requirements/runtime.txt + build.txt + dev.txt).
 #
 #   1. resolve requirements/*.txt UNPINNED in a scratch venv (latest versions the index serves)
 #   2. pin every installed *.dist-info distribution. Embedded *.egg-info entries inside the ROS
@@ -43,7 +43,7 @@ PY
 install_into() {  # install_into VENV_DIR [extra pip args]
   local v="$1"; shift
   "$PYTHON" -m venv "$v"
-  "$v/bin/python" -m pip install --no-input -q -r "$REQ/runtime.txt" -r "$REQ/build.txt" "$@" \
+  "$v/bin/python" -m pip install --no-input -q -r "$REQ/runtime.txt" -r "$REQ/build.txt" -r "$REQ/dev.txt" "$@" \
     > "$v.log" 2>&1 || { grep -v "is ignored: it is neither" "$v.log" | tail -n 40 >&2; return 1; }
 }
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import sys
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from .recording import BagError, UnclosedBagError, hydroexo_msg_dir, needs_recovery, recover
@@ -224,7 +224,7 @@ def format_info(info: dict) -> str:
     if info["start_ns"] is None:
         when = "empty"
     elif start > 10**18 // 2:  # ns since the epoch (wall clock), not sim time
-        when = datetime.fromtimestamp(start * 1e-9, tz=timezone.utc).isoformat(timespec="milliseconds")
+        when = datetime.fromtimestamp(start * 1e-9, tz=UTC).isoformat(timespec="milliseconds")
     else:
         when = f"{start * 1e-9:.6f} s"
     lines = [f"bag:      {info['path']}" + ("   (recovered after an unclean shutdown)" if info["recovered"] else ""),
@@ -373,7 +373,7 @@ def plot_bag(path: Path, out: Path | None = None, time_base: str = "stamp") -> t
     t0 = min(float(t.min()) for t in times)
 
     fig, axes = plt.subplots(len(panels), 1, figsize=(10, 2.7 * len(panels) + 0.6), sharex=True, squeeze=False)
-    for ax, (key, fn, msgs), t in zip(axes[:, 0], panels, times):
+    for ax, (_key, fn, msgs), t in zip(axes[:, 0], panels, times):
         fn(ax, t - t0, [m for _, m in msgs])
         ax.grid(True, alpha=0.3)
     label = "header.stamp" if time_base == "stamp" else "bag time"

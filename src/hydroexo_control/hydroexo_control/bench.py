@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .runs import RunSpec, build_rig, load_scenario, scenario_gains
 from .nodes.compose import COMPONENTS, LOOP
 from .realtime import fifo_priority
+from .runs import RunSpec, build_rig, load_scenario, scenario_gains
 
 __all__ = ["main", "tick_times", "batch", "ros_graph"]
 
@@ -243,7 +243,8 @@ def _layout_result(lock, rt, ring) -> dict:
 def machine() -> dict:
     model = ""
     try:
-        model = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
+        with open("/proc/cpuinfo") as f:
+            model = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
     except (OSError, StopIteration):
         pass
     return {"cpu": model, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()}

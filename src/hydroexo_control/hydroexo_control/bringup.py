@@ -24,6 +24,7 @@ from pathlib import Path
 import yaml
 
 from hydroexo_sim.config import ConfigError, config_path, load_yaml
+
 from .nodes.compose import COMPONENTS, LOOP
 from .realtime import RT_PRIORITY_ENV, CpuWakeupLatency
 
@@ -136,7 +137,7 @@ class Child:
     def __init__(self, name: str, command: list, nodes: list, params: Path, env: dict, log_dir: Path, echo: bool):
         self.name, self.nodes = name, list(nodes)
         self.log_path = log_dir / f"{name}.log"
-        self.log = open(self.log_path, "wb")
+        self.log = open(self.log_path, "wb")  # noqa: SIM115 - the process's log, closed when it is reaped
         cmd = [sys.executable, "-m", *command, "--ros-args", "--params-file", str(params)]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE if echo else self.log, stderr=subprocess.STDOUT,
                                      env=env, start_new_session=True)
@@ -383,8 +384,9 @@ def _stamp_ns(msg) -> int:
 
 def _validate(params: Path) -> None:
     """Fail before starting anything if the common parameters do not describe a valid run."""
-    from .ros.params import COMMON
     from hydroexo_sim.config import read_section
+
+    from .ros.params import COMMON
     from .ros.run_config import resolve_run
 
     data = load_yaml(params)

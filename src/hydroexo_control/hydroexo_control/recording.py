@@ -159,7 +159,7 @@ class _McapFile:
         # spec allows identical records to repeat), so that a file cut anywhere still names them.
         builder = RecordBuilder()
         self.channel_ids = []
-        for i, (topic, typ, text) in enumerate(channels, start=1):
+        for topic, typ, text in channels:
             schema_id = self.writer.register_schema(typ, "ros2msg", text.encode())
             channel_id = self.writer.register_channel(topic, "cdr", schema_id, {"offered_qos_profiles": _OFFERED_QOS})
             Schema(id=schema_id, name=typ, encoding="ros2msg", data=text.encode()).write(builder)

@@ -38,7 +38,7 @@ class JointSinusoid:
     }
 
     @classmethod
-    def from_dict(cls, data: dict | None, source=None, prefix: str = "") -> "JointSinusoid":
+    def from_dict(cls, data: dict | None, source=None, prefix: str = "") -> JointSinusoid:
         d = read_section(data or {}, cls.SCHEMA, source, prefix)
         return cls(d["center_rad"], d["amplitude_rad"], d["angular_frequency_rad_per_s"], d["phase_rad"])
 
@@ -93,7 +93,7 @@ class Disturbance:
     }
 
     @classmethod
-    def from_dict(cls, data: dict | None, source=None, prefix: str = "") -> "Disturbance":
+    def from_dict(cls, data: dict | None, source=None, prefix: str = "") -> Disturbance:
         d = read_section(data or {}, cls.SCHEMA, source, prefix)
         return cls(d["offset"], d["amplitude"], d["frequency_hz"])
 

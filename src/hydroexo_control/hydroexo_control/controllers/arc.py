@@ -37,6 +37,7 @@ from hydroexo_sim.model import ExoModel
 from hydroexo_sim.model import equations as eq
 from hydroexo_sim.model.codegen import BufferedFunction, compiled
 from hydroexo_sim.model.exo_model import _geometry_key
+
 from .differentiator import DesiredTrajectory
 from .gains import N_THETA_Q, ArcGains
 from .types import LowLevelOutput, saturate

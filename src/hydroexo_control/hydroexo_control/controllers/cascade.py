@@ -10,6 +10,7 @@ import numpy as np
 
 from hydroexo_sim.interfaces import Measurements
 from hydroexo_sim.model import ExoModel
+
 from .arc import ArcController
 from .differentiator import DesiredTrajectory, OutputDifferentiator
 from .gains import ControllerGains

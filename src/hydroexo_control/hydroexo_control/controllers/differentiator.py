@@ -70,7 +70,7 @@ class OutputDifferentiator:
         self._q_prev = None
 
     @classmethod
-    def with_pole(cls, omega: float, dt: float, hold: str = "foh") -> "OutputDifferentiator":
+    def with_pole(cls, omega: float, dt: float, hold: str = "foh") -> OutputDifferentiator:
         return cls(quadruple_pole_gains(omega), dt, hold)
 
     def reset(self, q_m0) -> None:

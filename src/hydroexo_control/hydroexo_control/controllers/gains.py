@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hydroexo_sim.config import readonly_array, ConfigError, Field, check, config_path, load_yaml, read_section
+from hydroexo_sim.config import ConfigError, Field, check, config_path, load_yaml, read_section, readonly_array
 
 __all__ = ["ControllerGains", "IntentGains", "PidGains", "ArcGains", "N_THETA_Q", "THETA_Q_NAMES", "deep_merge"]
 
@@ -113,7 +113,7 @@ class IntentGains:
     delta_max: np.ndarray
     desired_force_scale: float
 
-    def without_adaptation(self) -> "IntentGains":
+    def without_adaptation(self) -> IntentGains:
         """FDRC: the same law with Γ1 = 0."""
         from dataclasses import replace
 
@@ -159,7 +159,7 @@ class ArcGains:
     def adaptive(self) -> bool:
         return bool(np.any(self.gamma > 0) or np.any(self.gamma_o > 0))
 
-    def without_adaptation(self) -> "ArcGains":
+    def without_adaptation(self) -> ArcGains:
         """C2: the C3 law with Γ2 = Γo = 0."""
         from dataclasses import replace
 
@@ -187,7 +187,7 @@ class ControllerGains:
     arc: ArcGains
 
     @classmethod
-    def default(cls) -> "ControllerGains":
+    def default(cls) -> ControllerGains:
         return cls.from_yaml(config_path("controllers.yaml"))
 
     @classmethod
@@ -198,7 +198,7 @@ class ControllerGains:
         return cls.from_dict(deep_merge(data, overrides or {}), source)
 
     @classmethod
-    def from_dict(cls, data: dict, source=None) -> "ControllerGains":
+    def from_dict(cls, data: dict, source=None) -> ControllerGains:
         top = read_section(data, _TOP, source)
         diff = read_section(top["differentiator"], _DIFF, source, "differentiator.")
         it = read_section(top["intent"], _INTENT, source, "intent.")

@@ -11,6 +11,7 @@ import numpy as np
 
 from hydroexo_sim.interfaces import Measurements
 from hydroexo_sim.model import ExoModel, WorkspaceError
+
 from .gains import IntentGains
 from .projection import projected_euler_step
 
@@ -46,7 +47,7 @@ class MotionIntentController:
         self.gamma = np.concatenate([gains.gamma_k_theta * self.kf0, gains.gamma_delta * self.kf0])
         self.lo = np.concatenate([self.kf0 * gains.k_theta_scale[0], gains.delta_min])
         self.hi = np.concatenate([self.kf0 * gains.k_theta_scale[1], gains.delta_max])
-        self.theta_f = None  # set by reset()
+        self.theta_f: np.ndarray = np.full(6, np.nan)  # set by reset()
 
     @property
     def adaptive(self) -> bool:
@@ -61,9 +62,9 @@ class MotionIntentController:
         if np.any(self.theta_f < self.lo) or np.any(self.theta_f > self.hi):
             raise ValueError(f"initial θ_F = {self.theta_f.tolist()} lies outside its projection bounds "
                              f"[{self.lo.tolist()}, {self.hi.tolist()}] (intent.bounds in the gains file)")
-        self._f_prev = None
+        self._f_prev: np.ndarray | None = None
         self._fd_prev = np.zeros(3)
-        self._q_m_last = None
+        self._q_m_last: np.ndarray | None = None
         self.t = t0
 
     def update(self, t: float, meas: Measurements) -> IntentOutput:

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from hydroexo_sim.interfaces import Measurements
+
 from .differentiator import DesiredTrajectory
 from .gains import PidGains
 from .types import LowLevelOutput, saturate

@@ -23,10 +23,11 @@ import numpy as np
 from hydroexo_sim.config import ConfigError
 from hydroexo_sim.model import ExoModel
 from hydroexo_sim.model.params import FLOW_LAWS
-from .claims import evaluate_claims
+
 from ..runs.metrics import add_load_change_metrics
-from .runner import ProgressLine, scenario_gains, simulate
 from ..runs.scenario import load_scenario, scenario_names
+from .claims import evaluate_claims
+from .runner import ProgressLine, scenario_gains, simulate
 
 __all__ = ["main", "run_scenarios"]
 

@@ -10,7 +10,6 @@ import sys
 import time
 from dataclasses import dataclass, field
 
-
 from hydroexo_sim import PlantFault
 from hydroexo_sim.model import ExoModel, WorkspaceError
 

@@ -12,28 +12,28 @@ logged once and reported on /hydroexo/diagnostics until ``~/clear_fault`` (std_s
 from __future__ import annotations
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from hydroexo_msgs.msg import MotionIntent
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from std_srvs.srv import Trigger
 
-from ..controllers.intent import IntentOutput
-from ..runs.rig import build_intent
-from ..validation import MeasurementError, validate_measurements
 from hydroexo_sim.model import WorkspaceError
+
+from ..controllers.intent import IntentOutput
 from ..ros import topics as T
+from ..ros import wire
 from ..ros.conversions import intent_msg, measurements_from_msgs
 from ..ros.params import COMMON, read_node_parameters
 from ..ros.run_config import resolve_run
 from ..ros.runtime import run_node
 from ..ros.safety import FaultLatch, diagnostics
 from ..ros.sync import StampSynchronizer
-from ..ros import wire
 from ..ros.wire import WireMessage
+from ..runs.rig import build_intent
+from ..validation import MeasurementError, validate_measurements
 
 
 class IntentNode(Node):

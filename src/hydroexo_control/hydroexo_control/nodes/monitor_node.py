@@ -22,15 +22,16 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from hydroexo_sim.config import Field
+
 from ..controllers import nominal_theta_q
-from ..runs.metrics import hydraulics_metrics, run_metrics
-from ..runs.record import series_from_samples
 from ..ros import topics as T
 from ..ros.conversions import plant_report_from_msg
 from ..ros.params import COMMON, read_node_parameters
 from ..ros.run_config import resolve_run
 from ..ros.runtime import hosted_nodes, run_node
 from ..ros.wire import Decoder
+from ..runs.metrics import hydraulics_metrics, run_metrics
+from ..runs.record import series_from_samples
 
 SCHEMA = COMMON | {
     "record_dir": Field("str", "rosbag2 (MCAP) output folder; empty = do not record", default=""),

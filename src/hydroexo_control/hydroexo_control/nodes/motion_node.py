@@ -27,18 +27,19 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from hydroexo_sim.config import Field
+
 from ..controllers import ArcController
 from ..controllers.cascade import MotionController
-from ..validation import MeasurementError, validate_measurements
 from ..ros import topics as T
+from ..ros import wire
 from ..ros.conversions import controller_state_msg, measurements_from_msgs, q_m_from_intent, valve_command_msg
 from ..ros.params import COMMON, read_node_parameters
 from ..ros.run_config import resolve_run
 from ..ros.runtime import run_node
 from ..ros.safety import FaultLatch, diagnostics
 from ..ros.sync import StampSynchronizer
-from ..ros import wire
 from ..ros.wire import WireMessage
+from ..validation import MeasurementError, validate_measurements
 
 SCHEMA = COMMON | {
     "intent_timeout_s": Field("float", "safe state if measurements arrive but no intent for this long [s] "

@@ -7,6 +7,7 @@ from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, Plan
 from sensor_msgs.msg import JointState
 
 from hydroexo_sim.interfaces import JOINT_NAMES, Measurements
+
 from ..validation import MeasurementError
 from .topics import WRENCH_FRAME, set_stamp, stamp_ns
 

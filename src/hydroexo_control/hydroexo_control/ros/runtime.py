@@ -17,6 +17,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 
 from hydroexo_sim.config import ConfigError
+
 from ..realtime import RT_PRIORITY_ENV, set_fifo_priority
 
 __all__ = ["run_node", "run_nodes", "hosted_nodes"]

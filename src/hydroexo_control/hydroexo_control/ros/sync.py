@@ -17,7 +17,7 @@ class StampSynchronizer:
     def __init__(self, topics, max_pending: int = 50):
         self.topics = tuple(topics)
         self.max_pending = max_pending
-        self._pending: "OrderedDict[int, dict]" = OrderedDict()
+        self._pending: OrderedDict[int, dict] = OrderedDict()
         self.dropped = 0
 
     def add(self, topic: str, stamp: int, msg):

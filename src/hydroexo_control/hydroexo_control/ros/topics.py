@@ -3,9 +3,9 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["TOPICS", "QOS", "QOS_RECORD", "QOS_PUB", "stamp_ns", "to_stamp", "set_stamp", "JOINT_STATES", "ACTUATOR_STATE", "WRENCH", "PLANT_TRUTH",
-           "PLANT_REPORT", "QOS_LATCHED",
-           "MOTION_INTENT", "VALVE_COMMAND", "CONTROLLER_STATE", "DIAGNOSTICS", "CLOCK", "WRENCH_FRAME"]
+__all__ = ["TOPICS", "QOS", "QOS_RECORD", "QOS_PUB", "QOS_LATCHED", "stamp_ns", "to_stamp", "set_stamp", "JOINT_STATES",
+           "ACTUATOR_STATE", "WRENCH", "PLANT_TRUTH", "PLANT_REPORT", "MOTION_INTENT", "VALVE_COMMAND", "CONTROLLER_STATE",
+           "DIAGNOSTICS", "CLOCK", "WRENCH_FRAME"]
 
 JOINT_STATES = "/hydroexo/joint_states"          # sensor_msgs/JointState: q [rad], q̇ [rad/s], τ_act [N m]
 ACTUATOR_STATE = "/hydroexo/actuator_state"      # hydroexo_msgs/ActuatorState: P1, P2 [Pa]

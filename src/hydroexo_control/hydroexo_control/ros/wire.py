@@ -22,8 +22,10 @@ from __future__ import annotations
 import importlib
 import re
 import struct
-from functools import lru_cache
+from functools import cache
+from collections.abc import Callable
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 
@@ -53,7 +55,7 @@ class _Field:
         self.unpack = struct.Struct("<" + code).unpack_from if kind in ("prim", "octet") else None
 
 
-@lru_cache(maxsize=None)
+@cache
 def layout(msg_class) -> tuple[_Field, ...]:
     """The CDR layout of a message class, compiled once from its rosidl field list."""
     fields = []
@@ -91,8 +93,9 @@ def _align(pos: int, n: int) -> int:
 def decode(data: bytes, msg_class):
     """The message in ``data`` (serialized ``msg_class``) as nested namespaces with the message's
     field names: numbers as Python scalars, numeric arrays and sequences as read-only numpy views
-    onto ``data``, strings as ``str``, string arrays and sequences as tuples. Not plain little-endian CDR: rclpy's message object, which
-    has the same attribute names. Raises ValueError if ``data`` is shorter than its lengths say.
+    onto ``data``, strings as ``str``, string arrays and sequences as tuples. Not plain little-endian CDR:
+    rclpy's message object, which has the same attribute names. Raises ValueError if ``data`` is
+    shorter than its lengths say.
     """
     if data[:2] != _CDR_LE:
         from rclpy.serialization import deserialize_message
@@ -113,7 +116,7 @@ class Decoder:
 
     def __init__(self, msg_class):
         self.msg_class = msg_class
-        self._shape = None
+        self._shape: _Shape | None = None
         self.walks = 0  # messages that were not of the kept shape (the first one included)
         # a type with arrays of messages has no fixed shape worth keeping: plain decode()
         self._fixed = not _has_message_arrays(layout(msg_class))
@@ -148,10 +151,10 @@ class _Shape:
         self.regions, self.numbers = walk.regions, walk.numbers
         self.slices = [slice(a, b) for a, b in self.regions]
         self.expected = [data[s] for s in self.slices]
-        env = {"NS": SimpleNamespace, "frombuffer": np.frombuffer}
+        env: dict[str, Any] = {"NS": SimpleNamespace, "frombuffer": np.frombuffer}
         body = self._expr(template, "", env)
         exec(f"def build(data):\n    return {body}\n", env)  # noqa: S102 - generated from the layout only
-        self.build = env["build"]
+        self.build: Callable[[bytes], Any] = env["build"]
 
     def _expr(self, ns, prefix, env) -> str:
         parts = []
@@ -249,7 +252,8 @@ def encode(msg, msg_class=None) -> bytes:
     with ``msg_class``) as little-endian CDR bytes, padding zeroed. The same bytes rclpy's
     ``serialize_message`` sends, up to the padding (which Fast DDS leaves uninitialised)."""
     buf = bytearray(_CDR_LE + b"\x00\x00")
-    _write_msg(layout(msg_class or type(msg)), msg, buf)
+    cls: Any = msg_class or type(msg)
+    _write_msg(layout(cls), msg, buf)
     return bytes(buf)
 
 
@@ -376,7 +380,8 @@ class WireMessage(_Fields):
     def __init__(self, template):
         buffer = bytearray(encode(template))
         walk = _Walk()
-        decoded, end = _read_msg(layout(type(template)), bytes(buffer), 4, walk)
+        cls: Any = type(template)
+        decoded, end = _read_msg(layout(cls), bytes(buffer), 4, walk)
         if end != len(buffer):
             raise AssertionError(f"layout walk ended at {end}, message has {len(buffer)} bytes")
         levels: dict = {"": ({}, {}, {})}

@@ -5,8 +5,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hydroexo_sim.config import ConfigError, Field, check, config_path, load_yaml, read_section
-from ..controllers.cascade import HIGH_LEVELS, LOW_LEVELS
 from hydroexo_sim.signals import Disturbance, JointSinusoid
+
+from ..controllers.cascade import HIGH_LEVELS, LOW_LEVELS
 
 __all__ = ["Scenario", "RunSpec", "load_scenario", "scenario_names"]
 
@@ -56,7 +57,7 @@ class RunSpec:
     shank_load: bool = True
     load_attach_at_s: float | None = None  # None: the scenario's attach time
 
-    def attach_time(self, scenario: "Scenario") -> float | None:
+    def attach_time(self, scenario: Scenario) -> float | None:
         """When this run's plant carries the shank load [s] (0: from the start), None if never."""
         if not (self.shank_load and scenario.load_mass > 0):
             return None
@@ -80,7 +81,7 @@ class Scenario:
     runs: tuple
     source: str = field(default="", compare=False)
 
-    def with_duration(self, duration: float) -> "Scenario":
+    def with_duration(self, duration: float) -> Scenario:
         from dataclasses import replace
 
         if not duration > 0:

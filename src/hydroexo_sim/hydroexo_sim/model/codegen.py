@@ -83,8 +83,8 @@ class BufferedFunction:
         self.x = np.zeros(f.nnz_in(0))
         self.y = np.zeros(f.nnz_out(0))
         self._buf, self._eval = f.buffer()
-        self._buf.set_arg(0, memoryview(self.x))
-        self._buf.set_res(0, memoryview(self.y))
+        self._buf.set_arg(0, self.x.data)
+        self._buf.set_res(0, self.y.data)
 
     def __call__(self, x) -> np.ndarray:
         np.copyto(self.x, x)
@@ -111,9 +111,9 @@ class NumpyFunction:
                        for i in range(f.n_out())]
         self._buf, self._eval = self.function.buffer()
         for i, a in enumerate(self._in):
-            self._buf.set_arg(i, memoryview(a))
+            self._buf.set_arg(i, a.data)
         for i, a in enumerate(self._out):
-            self._buf.set_res(i, memoryview(a))
+            self._buf.set_res(i, a.data)
 
     def __call__(self, *args) -> list[np.ndarray]:
         for dst, x in zip(self._in, args, strict=True):

@@ -78,6 +78,17 @@ class _Callers:
     """NumpyFunction wrappers of the per-sample functions of one :class:`_Compiled`."""
 
     NAMES = ("pose", "M", "C", "G", "V", "reg", "cyl", "flows", "prates", "tau", "fd")
+    pose: NumpyFunction
+    M: NumpyFunction
+    C: NumpyFunction
+    G: NumpyFunction
+    V: NumpyFunction
+    reg: NumpyFunction
+    cyl: NumpyFunction
+    flows: NumpyFunction
+    prates: NumpyFunction
+    tau: NumpyFunction
+    fd: NumpyFunction
 
     def __init__(self, f: _Compiled):
         for name in self.NAMES:
@@ -103,22 +114,22 @@ class ExoModel:
         self._f = compiled(params)
         # numpy-buffer callers (≈ 3 µs instead of ≈ 25 µs through DM): this instance's workspace
         self._n = _Callers(self._f)
-        self._pose_map = None  # contact_poses' compiled map, built on first use
+        self._pose_map: BufferedFunction | None = None  # contact_poses' compiled map, built on first use
         self._beta = params.beta
         self._beta.setflags(write=False)
 
     # ---------------------------------------------------------------- construction
     @classmethod
-    def default(cls) -> "ExoModel":
+    def default(cls) -> ExoModel:
         """The project's exoskeleton (``config/exoskeleton.yaml``)."""
         return cls(ExoParams.default())
 
     @classmethod
-    def from_yaml(cls, path: str | Path) -> "ExoModel":
+    def from_yaml(cls, path: str | Path) -> ExoModel:
         """Load a validated model file; errors name the file, the key and the rule."""
         return cls(ExoParams.from_yaml(path))
 
-    def with_shank_load(self, mass_kg: float, at_m: float) -> "ExoModel":
+    def with_shank_load(self, mass_kg: float, at_m: float) -> ExoModel:
         """The same machine carrying a point load on the shank (changes β1 and β5 only)."""
         return ExoModel(self.params.with_shank_load(mass_kg, at_m))
 

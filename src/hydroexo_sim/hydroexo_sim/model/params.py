@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import readonly_array, Field, check, config_path, load_yaml, read_section
+from ..config import Field, check, config_path, load_yaml, read_section, readonly_array
 
 __all__ = ["ExoParams", "BETA_NAMES", "FLOW_LAWS"]
 
@@ -21,7 +21,6 @@ BETA_NAMES = ("ZZ1", "ZZ2", "ZZ3", "MY3", "MX1", "MX2", "MX3")
 #: relief and a check valve per chamber) or ``paper_eq1`` (eq. (1) as written, nothing else).
 FLOW_LAWS = ("orifice", "paper_eq1")
 
-_POS = dict(gt=0.0)
 _LINK = {
     "mass_kg": Field("float", "link mass [kg]", gt=0.0, lt=1e3),
     "length_m": Field("float", "joint-to-joint length [m]", gt=0.0, lt=5.0),
@@ -45,9 +44,9 @@ _SCHEMA = {
 _LINKS = {"shank": Field("map"), "thigh": Field("map"), "upper_body": Field("map")}
 _CONTACT = {
     "distance_from_hip_m": Field("float", "L_c [m]", ge=0.0, lt=5.0),
-    "stiffness_x_N_per_m": Field("float", "K_x [N/m]", **_POS),
-    "stiffness_y_N_per_m": Field("float", "K_y [N/m]", **_POS),
-    "stiffness_z_N_m_per_rad": Field("float", "K_z [N m/rad]", **_POS),
+    "stiffness_x_N_per_m": Field("float", "K_x [N/m]", gt=0.0),
+    "stiffness_y_N_per_m": Field("float", "K_y [N/m]", gt=0.0),
+    "stiffness_z_N_m_per_rad": Field("float", "K_z [N m/rad]", gt=0.0),
 }
 _CYL = {
     "piston_area_m2": _VEC3_POS("A1 [m^2]"),
@@ -142,17 +141,17 @@ class ExoParams:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def default(cls) -> "ExoParams":
+    def default(cls) -> ExoParams:
         """The project's model, ``config/exoskeleton.yaml``."""
         return cls.from_yaml(config_path("exoskeleton.yaml"))
 
     @classmethod
-    def from_yaml(cls, path: str | Path) -> "ExoParams":
+    def from_yaml(cls, path: str | Path) -> ExoParams:
         """Load and validate a model file (see ``config/exoskeleton.yaml`` for the keys)."""
         return cls.from_dict(load_yaml(path), source=path)
 
     @classmethod
-    def from_dict(cls, data: dict, source=None) -> "ExoParams":
+    def from_dict(cls, data: dict, source=None) -> ExoParams:
         """Validate a nested mapping of the ``exoskeleton.yaml`` form; errors name ``source`` and the key."""
         top = read_section(data, _SCHEMA, source)
         links = read_section(top["links"], _LINKS, source, "links.")
@@ -215,7 +214,7 @@ class ExoParams:
         check(self.load_at <= self.L_s, source, "shank_load.at_m",
               f"load at {self.load_at:g} m is beyond the shank length {self.L_s:g} m")
 
-    def with_shank_load(self, mass_kg: float, at_m: float) -> "ExoParams":
+    def with_shank_load(self, mass_kg: float, at_m: float) -> ExoParams:
         """Same machine with a point load of ``mass_kg`` at ``at_m`` from the ankle on the shank."""
         if not (mass_kg >= 0.0 and np.isfinite(mass_kg)):
             raise ValueError(f"shank load mass must be finite and >= 0 kg, got {mass_kg!r}")
