@@ -4,17 +4,32 @@
   <name>hydroexo_control</name>
   <version>0.1.0</version>
   <description>Cascade force controller of the hydraulic leg exoskeleton: motion-intention
-    (FARC/FDRC) high-level loop, C1/C2/C3 low-level joint controllers, and their rclpy nodes.</description>
+    (FARC/FDRC) high-level loop, C1/C2/C3 low-level joint controllers, the rclpy nodes of the graph
+    (plant simulator, intent, motion, monitor), the batch experiments and the launcher.</description>
   <maintainer email="hydroexo@example.com">hydroexo</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- the machine: model, equations and the simulated plant -->
+  <exec_depend>hydroexo_sim</exec_depend>
+
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>hydroexo_msgs</exec_depend>
+
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- no rosdep keys in the ROS index: installed from PyPI (requirements/runtime.txt) -->
+  <exec_depend>python3-casadi</exec_depend>
+  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-rosbags</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

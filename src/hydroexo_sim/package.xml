@@ -3,19 +3,20 @@
 <package format="3">
   <name>hydroexo_sim</name>
   <version>0.1.0</version>
-  <description>Simulated plant of the hydraulic leg exoskeleton (3-DOF leg dynamics, hydraulic
-    cylinders and servo valves, human-machine interface) and its rclpy node.</description>
+  <description>The hydraulic leg exoskeleton as a machine, in pure Python (no ROS): its parameters and
+    equations (leg dynamics, single-rod cylinders, servo valves with relief and check valves, the
+    human-machine interface), compiled with CasADi, and the simulated plant built on them. The
+    controllers' design model uses the same equations; the ROS node of the plant is in
+    hydroexo_control.</description>
   <maintainer email="hydroexo@example.com">hydroexo</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>hydroexo_msgs</exec_depend>
-  <exec_depend>hydroexo_control</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- CasADi: no rosdep key in the ROS index; installed from PyPI (requirements/runtime.txt) -->
+  <exec_depend>python3-casadi</exec_depend>
+  <!-- optional: finds config/ in an installed share directory -->
+  <exec_depend>ament_index_python</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

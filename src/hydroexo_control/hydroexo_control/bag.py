@@ -190,9 +190,9 @@ def bag_info(path: Path) -> dict:
             d["count"] += 1
             d["first_ns"] = t_ns if d["first_ns"] is None else min(d["first_ns"], t_ns)
             d["last_ns"] = t_ns if d["last_ns"] is None else max(d["last_ns"], t_ns)
-    from ruamel.yaml import YAML
+    import yaml
 
-    meta = YAML(typ="safe").load((path / "metadata.yaml").read_text(encoding="utf8"))["rosbag2_bagfile_information"]
+    meta = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf8"))["rosbag2_bagfile_information"]
     custom = meta.get("custom_data") or {}
     files = [Path(f).name for f in meta.get("relative_file_paths", [])]
     for d in topics.values():
