@@ -68,7 +68,8 @@ def pack_gains(g: ArcGains) -> np.ndarray:
     return np.concatenate([np.atleast_1d(np.asarray(values[k], dtype=float)) for k, _ in _GAIN_LAYOUT])
 
 
-def _projected_euler_step(theta, rate, dt, lo, hi, adapted):
+def _projected_euler_step(theta: eq.Expr, rate: eq.Expr, dt: eq.Expr, lo: eq.Expr, hi: eq.Expr,
+                          adapted: eq.Expr) -> eq.Expr:
     """CasADi twin of :func:`.projection.projected_euler_step` (clip(θ + dt·rate, lo, hi), the form
     with Proj folded into the clip), applied where ``adapted``; elsewhere θ stays. The clip is
     written with if_else, not fmin/fmax, so that a NaN propagates as it does in numpy."""
@@ -124,7 +125,7 @@ class ArcKernel:
         theta_o_rate = -g["gamma_o"] * (phi_oT.T @ e_o2)   # (26), before projection
 
         # ---------------- step 1: desired load force P̂_Ld, (14)–(16), as a function of its arguments
-        def p_ld(q_, v_, xi_, th_):
+        def p_ld(q_: eq.Expr, v_: eq.Expr, xi_: eq.Expr, th_: eq.Expr) -> tuple[eq.Expr, eq.Expr, eq.Expr, eq.Expr, eq.Expr]:
             xi1, xi2, xi3 = xi_[0:3], xi_[3:6], xi_[6:9]
             h_ = eq.moment_arm(p, q_)
             J_ = ca.jacobian(eq.contact_pose(p, q_), q_)

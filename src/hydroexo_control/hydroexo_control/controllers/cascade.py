@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from hydroexo_sim.interfaces import Measurements
 from hydroexo_sim.model import ExoModel
@@ -24,7 +25,7 @@ HIGH_LEVELS = ("farc", "fdrc")
 LOW_LEVELS = ("c1", "c2", "c3")
 
 
-def make_low_level(kind: str, model: ExoModel, gains: ControllerGains):
+def make_low_level(kind: str, model: ExoModel, gains: ControllerGains) -> PidController | ArcController:
     """C1 (47), C2 (ARC, adaptation off) or C3 (ARC with adaptation), on the nominal ``model``."""
     if kind == "c1":
         return PidController(gains.c1, gains.dt, model.params.u_max)
@@ -66,11 +67,11 @@ class MotionController:
         self.differentiator = OutputDifferentiator.with_pole(gains.differentiator_pole, gains.dt)
         self.low_level = make_low_level(low_level_kind, model, gains)
 
-    def reset(self, meas: Measurements, q_m0) -> None:
+    def reset(self, meas: Measurements, q_m0: npt.ArrayLike) -> None:
         self.differentiator.reset(q_m0)
         self.low_level.reset(meas)
 
-    def update(self, t: float, meas: Measurements, q_m) -> MotionCommand:
+    def update(self, t: float, meas: Measurements, q_m: npt.ArrayLike) -> MotionCommand:
         ref = self.differentiator.update(t, q_m)
         out = self.low_level.update(t, meas, ref)
         return MotionCommand(t, out.u, ref, out)

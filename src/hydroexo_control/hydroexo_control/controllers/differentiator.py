@@ -4,6 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 from scipy.linalg import expm
 
 __all__ = ["DesiredTrajectory", "OutputDifferentiator", "quadruple_pole_gains"]
@@ -49,7 +50,7 @@ class OutputDifferentiator:
     comparison.
     """
 
-    def __init__(self, a, dt: float, hold: str = "foh"):
+    def __init__(self, a: npt.ArrayLike, dt: float, hold: str = "foh"):
         a = np.asarray(a, dtype=float)
         if a.shape != (4,) or np.any(a <= 0):
             raise ValueError(f"differentiator gains a1..a4 must be 4 positive numbers, got {a!r}")
@@ -67,19 +68,19 @@ class OutputDifferentiator:
         # as columns: B0_col * q_m is np.outer(B0, q_m), number for number, without its overhead
         self._B0_col, self._B1_col = self.B0[:, None].copy(), self.B1[:, None].copy()
         self.xi = np.zeros((4, 3))
-        self._q_prev = None
+        self._q_prev: np.ndarray | None = None
 
     @classmethod
     def with_pole(cls, omega: float, dt: float, hold: str = "foh") -> OutputDifferentiator:
         return cls(quadruple_pole_gains(omega), dt, hold)
 
-    def reset(self, q_m0) -> None:
+    def reset(self, q_m0: npt.ArrayLike) -> None:
         """ξ1 = q_m(0), ξ2 = ξ3 = ξ4 = 0 (MODEL.md §7)."""
         self.xi = np.zeros((4, 3))
         self.xi[0] = np.asarray(q_m0, dtype=float)
         self._q_prev = None
 
-    def update(self, t: float, q_m) -> DesiredTrajectory:
+    def update(self, t: float, q_m: npt.ArrayLike) -> DesiredTrajectory:
         """Output ξ(t_k), then advance to t_{k+1} with the input extrapolated from q_m(t_k)."""
         q_m = np.asarray(q_m, dtype=float)
         out = DesiredTrajectory(self.xi[0].copy(), self.xi[1].copy(), self.xi[2].copy(), self.xi[3].copy())

@@ -191,14 +191,15 @@ class ControllerGains:
         return cls.from_yaml(config_path("controllers.yaml"))
 
     @classmethod
-    def from_yaml(cls, path: str | Path, overrides: dict | None = None, override_source: str | None = None):
+    def from_yaml(cls, path: str | Path, overrides: dict | None = None,
+                  override_source: str | None = None) -> ControllerGains:
         """Load, apply ``overrides`` (same nested keys), validate. Errors name the file and the key."""
         data = load_yaml(path)
         source = path if not overrides else f"{path} + overrides from {override_source or '<dict>'}"
         return cls.from_dict(deep_merge(data, overrides or {}), source)
 
     @classmethod
-    def from_dict(cls, data: dict, source=None) -> ControllerGains:
+    def from_dict(cls, data: dict, source: str | Path | None = None) -> ControllerGains:
         top = read_section(data, _TOP, source)
         diff = read_section(top["differentiator"], _DIFF, source, "differentiator.")
         it = read_section(top["intent"], _INTENT, source, "intent.")
@@ -210,7 +211,7 @@ class ControllerGains:
             check(bnd["delta_1n_min"][i] < bnd["delta_1n_max"][i], source, f"intent.bounds.delta_1n_min[{i}]",
                   f"must be below delta_1n_max[{i}] = {bnd['delta_1n_max'][i]:g}")
 
-        def intent(name):
+        def intent(name: str) -> IntentGains:
             s = read_section(it[name], _INTENT_SET, source, f"intent.{name}.")
             return IntentGains(_a(s["k1_per_s"]), _a(s["adaptation_delta_1n_per_s2"]), _a(s["adaptation_k_theta_per_s"]),
                                _a(np.square(rob["bound_h1_m"]) / (4 * rob["eps1_m_N_s"])),

@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from hydroexo_sim.interfaces import Measurements
 from hydroexo_sim.model import ExoModel, WorkspaceError
@@ -53,7 +54,7 @@ class MotionIntentController:
     def adaptive(self) -> bool:
         return bool(np.any(self.gamma > 0))
 
-    def reset(self, x_e0, t0: float = 0.0) -> None:
+    def reset(self, x_e0: npt.ArrayLike, t0: float = 0.0) -> None:
         """Start at the exoskeleton's pose x_e(0): Δ̂1n(0) = x_e(0) (so x_m(0) = x_e(0)), x1 = 0."""
         x_e0 = np.asarray(x_e0, dtype=float)
         self.x1 = np.zeros(3)

@@ -24,7 +24,7 @@ class LowLevelOutput:
     diagnostics: dict = field(default_factory=dict)
 
 
-def saturate(u_raw: np.ndarray, u_max: float):
+def saturate(u_raw: np.ndarray, u_max: float) -> tuple[np.ndarray, np.ndarray]:
     """(clip(u, ±u_max), mask of saturated joints); a non-finite command becomes 0 V (cylinders lock)."""
     u = np.minimum(np.maximum(u_raw, -u_max), u_max)  # np.clip, cheaper on 3 numbers; NaN stays NaN
     saturated = u != u_raw  # clipped (|u| > u_max, ±inf included) or NaN

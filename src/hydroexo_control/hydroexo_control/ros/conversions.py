@@ -1,7 +1,11 @@
 """Messages <-> the controllers' plain-Python types. Lossless (float64 throughout), no control logic."""
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
+import numpy.typing as npt
 from geometry_msgs.msg import WrenchStamped
 from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, PlantReport, PlantTruth, ValveCommand
 from sensor_msgs.msg import JointState
@@ -11,19 +15,24 @@ from hydroexo_sim.interfaces import JOINT_NAMES, Measurements
 from ..validation import MeasurementError
 from .topics import WRENCH_FRAME, set_stamp, stamp_ns
 
+if TYPE_CHECKING:
+    from ..controllers.cascade import MotionCommand
+    from ..controllers.intent import IntentOutput
+
 __all__ = ["measurement_msgs", "measurements_from_msgs", "intent_msg", "q_m_from_intent", "valve_command_msg",
            "u_from_valve_command", "controller_state_msg", "plant_truth_msg",
            "plant_report_msg", "plant_report_from_msg", "REPORT_EVENT_FIELDS"]
 
 
-def _arr(values, name: str, n: int = 3) -> np.ndarray:
+def _arr(values: npt.ArrayLike, name: str, n: int = 3) -> np.ndarray:
     a = np.asarray(values, dtype=float)
     if a.shape != (n,):
         raise MeasurementError(f"{name} must have {n} elements, got {a.size}")
     return a
 
 
-def measurement_msgs(ns: int, meas: Measurements, torque, load_force, displacement, out=None):
+def measurement_msgs(ns: int, meas: Measurements, torque: npt.ArrayLike, load_force: npt.ArrayLike, displacement: npt.ArrayLike,
+                     out: Sequence[Any] | None = None) -> tuple[Any, Any, Any]:
     """(JointState, ActuatorState, WrenchStamped) of one sample, all stamped ``ns``.
 
     ``out``: three messages of these types — a tuple returned by an earlier call, or
@@ -71,11 +80,11 @@ def measurements_from_msgs(js: JointState, act: ActuatorState | None, wr: Wrench
     return Measurements(stamp_ns(js.header) * 1e-9, q, qd, p1, p2, f)
 
 
-def _f64(x) -> np.ndarray:
+def _f64(x: npt.ArrayLike) -> np.ndarray:
     return np.asarray(x, dtype=np.float64)
 
 
-def intent_msg(ns: int, out, msg: MotionIntent | None = None) -> MotionIntent:
+def intent_msg(ns: int, out: IntentOutput, msg: MotionIntent | None = None) -> MotionIntent:
     """MotionIntent of one intent output (``msg``: filled in place when given)."""
     m = set_stamp(msg if msg is not None else MotionIntent(), ns)
     m.x_m, m.q_m, m.force_integral = _f64(out.x_m), _f64(out.q_m), _f64(out.x1)
@@ -87,7 +96,7 @@ def q_m_from_intent(msg: MotionIntent) -> np.ndarray:
     return _arr(msg.q_m, "motion_intent.q_m")
 
 
-def valve_command_msg(ns: int, u, saturated, sequence: int, safe_state: bool = False,
+def valve_command_msg(ns: int, u: npt.ArrayLike, saturated: Iterable[bool | np.bool_], sequence: int, safe_state: bool = False,
                       msg: ValveCommand | None = None) -> ValveCommand:
     """ValveCommand answering sample ``ns`` (``msg``: filled in place when given)."""
     m = set_stamp(msg if msg is not None else ValveCommand(), ns)
@@ -107,7 +116,8 @@ def u_from_valve_command(msg: ValveCommand) -> np.ndarray:
 _NAN3, _NAN17 = np.full(3, np.nan), np.full(17, np.nan)
 
 
-def controller_state_msg(ns: int, kind: str, cmd, theta_q=None, theta_o=None, saturation_count: int = 0,
+def controller_state_msg(ns: int, kind: str, cmd: MotionCommand, theta_q: npt.ArrayLike | None = None,
+                         theta_o: npt.ArrayLike | None = None, saturation_count: int = 0,
                          fault: str = "", msg: ControllerState | None = None) -> ControllerState:
     """ControllerState of one motion-stage sample (ARC internals where the law has them; NaN where
     not). ``msg``: filled in place when given."""
@@ -129,7 +139,7 @@ def controller_state_msg(ns: int, kind: str, cmd, theta_q=None, theta_o=None, sa
     return m
 
 
-def plant_truth_msg(ns: int, x_h, x_e, fault: str = "", finished: bool = False,
+def plant_truth_msg(ns: int, x_h: npt.ArrayLike, x_e: npt.ArrayLike, fault: str = "", finished: bool = False,
                     msg: PlantTruth | None = None) -> PlantTruth:
     """PlantTruth of sample ``ns`` (``msg``: filled in place when given)."""
     m = set_stamp(msg if msg is not None else PlantTruth(), ns)
@@ -151,7 +161,7 @@ _REPORT_TIMING = {"steps": "steps", "samples_published": "samples_published", "w
 
 
 def plant_report_msg(ns: int, final: bool, fault: str, timing: dict, flow_law: str, events: dict,
-                     relief_open) -> PlantReport:
+                     relief_open: Iterable[bool | np.bool_]) -> PlantReport:
     """PlantReport stamped ``ns`` from the plant node's timing dict (keys of :data:`_REPORT_TIMING`;
     missing or None: 0 / NaN) and the plant's hydraulic events ({name: (6,)}); ``relief_open`` (6,) bool."""
     msg = PlantReport(final=bool(final), fault=fault, mode=str(timing.get("mode", "")), flow_law=flow_law)

@@ -7,6 +7,8 @@ declarations as every other config file, so the rules and messages are the same.
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
+from typing import Any
 
 from hydroexo_sim.config import ConfigError, Field, check_value
 
@@ -28,7 +30,7 @@ COMMON = {
 _ROS_OWN = {"use_sim_time", "start_type_description_service"}
 
 
-def params_file_from_argv(argv=None) -> str | None:
+def params_file_from_argv(argv: Sequence[str] | None = None) -> str | None:
     """The ``--params-file`` given to this process, for error messages."""
     argv = sys.argv if argv is None else argv
     for i, a in enumerate(argv[:-1]):
@@ -37,7 +39,7 @@ def params_file_from_argv(argv=None) -> str | None:
     return None
 
 
-def read_node_parameters(node, schema: dict) -> dict:
+def read_node_parameters(node: Any, schema: dict) -> dict:
     """Declare ``schema`` on ``node`` (created with automatically_declare_parameters_from_overrides),
     reject unknown names, validate every value. Raises :class:`ConfigError` naming file, node and key."""
     source = f"{params_file_from_argv() or '<command line>'} [node {node.get_name()}]"

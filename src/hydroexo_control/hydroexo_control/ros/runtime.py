@@ -12,6 +12,8 @@ import gc
 import os
 import sys
 import time
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -30,12 +32,12 @@ def hosted_nodes() -> list[str]:
     return list(_HOSTED)
 
 
-def run_node(factory, name: str, args=None) -> int:
+def run_node(factory: Callable[[], Any], name: str, args: list[str] | None = None) -> int:
     """Create the node with ``factory()``, spin it, return its exit code (2: bad parameters)."""
     return run_nodes([(factory, name)], args)
 
 
-def _refuse(who: str, exc: Exception, nodes) -> int:
+def _refuse(who: str, exc: Exception, nodes: Iterable[Any]) -> int:
     """Print why the process cannot run, destroy what was made, exit code 2."""
     print(f"[{who}] error: {exc}", file=sys.stderr, flush=True)
     for node in nodes:
@@ -44,7 +46,7 @@ def _refuse(who: str, exc: Exception, nodes) -> int:
     return 2
 
 
-def run_nodes(factories, args=None) -> int:
+def run_nodes(factories: Sequence[tuple[Callable[[], Any], str]], args: list[str] | None = None) -> int:
     """Create every ``(factory, name)`` node in one process and spin them on one executor until a
     signal or, if some of them end the run by themselves (``ends_run``: the plant, the monitor),
     until all of those say ``finished``. The exit code is the first non-zero node exit code, 2 if

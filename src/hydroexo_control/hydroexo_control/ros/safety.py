@@ -1,6 +1,8 @@
 """Fault latching and health reporting shared by the nodes (diagnostic_msgs/DiagnosticArray)."""
 from __future__ import annotations
 
+from typing import Any
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 __all__ = ["FaultLatch", "diagnostics"]
@@ -12,11 +14,11 @@ class FaultLatch:
     A latched node commands its safe state on every sample until cleared (see README, faults).
     """
 
-    def __init__(self, logger):
+    def __init__(self, logger: Any) -> None:
         self.logger = logger
         self.kind = ""
         self.reason = ""
-        self.t = None
+        self.t: float | None = None
         self.count = 0
         self.cleared = 0
 
@@ -48,7 +50,7 @@ class FaultLatch:
         return old
 
 
-def diagnostics(stamp, name: str, hardware_id: str, level: int, message: str, values: dict) -> DiagnosticArray:
+def diagnostics(stamp: Any, name: str, hardware_id: str, level: int, message: str, values: dict) -> DiagnosticArray:
     st = DiagnosticStatus(name=name, hardware_id=hardware_id, level=bytes([level]) if isinstance(level, int) else level,
                           message=message)
     st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]

@@ -3,6 +3,8 @@ which is not on PyPI)."""
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Iterable
+from typing import Any
 
 __all__ = ["StampSynchronizer"]
 
@@ -14,13 +16,13 @@ class StampSynchronizer:
     ``max_pending`` stamps are buffered.
     """
 
-    def __init__(self, topics, max_pending: int = 50):
+    def __init__(self, topics: Iterable[str], max_pending: int = 50):
         self.topics = tuple(topics)
         self.max_pending = max_pending
         self._pending: OrderedDict[int, dict] = OrderedDict()
         self.dropped = 0
 
-    def add(self, topic: str, stamp: int, msg):
+    def add(self, topic: str, stamp: int, msg: Any) -> tuple[int, dict[str, Any]] | None:
         """Add a message; returns ``(stamp, {topic: msg})`` when that stamp is complete, else None."""
         slot = self._pending.setdefault(stamp, {})
         slot[topic] = msg

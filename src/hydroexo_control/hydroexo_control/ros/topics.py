@@ -1,6 +1,8 @@
 """Topic names, types and QoS of the hydroexo graph (the hardware contract, see README)."""
 from __future__ import annotations
 
+from typing import Any
+
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 __all__ = ["TOPICS", "QOS", "QOS_RECORD", "QOS_PUB", "QOS_LATCHED", "stamp_ns", "to_stamp", "set_stamp", "JOINT_STATES",
@@ -44,19 +46,19 @@ QOS_LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=History
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def stamp_ns(header) -> int:
+def stamp_ns(header: Any) -> int:
     """Integer nanoseconds of a std_msgs/Header stamp (exact, used as the sample key)."""
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-def set_stamp(msg, ns: int):
+def set_stamp(msg: Any, ns: int) -> Any:
     """Set ``msg.header.stamp`` to integer nanoseconds ``ns`` in place; returns ``msg``."""
     st = msg.header.stamp
     st.sec, st.nanosec = int(ns // 1_000_000_000), int(ns % 1_000_000_000)
     return msg
 
 
-def to_stamp(ns: int):
+def to_stamp(ns: int) -> Any:
     """builtin_interfaces/Time from integer nanoseconds."""
     from builtin_interfaces.msg import Time
 

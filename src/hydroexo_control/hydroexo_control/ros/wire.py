@@ -22,8 +22,8 @@ from __future__ import annotations
 import importlib
 import re
 import struct
+from collections.abc import Callable, Iterable
 from functools import cache
-from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Any
 
@@ -49,14 +49,14 @@ class _Field:
 
     __slots__ = ("name", "kind", "code", "size", "dtype", "count", "sub", "unpack")
 
-    def __init__(self, name, kind, count, code="", size=0, sub=None):
+    def __init__(self, name: str, kind: str, count: int | None, code: str = "", size: int = 0, sub: Any = None) -> None:
         self.name, self.kind, self.count, self.code, self.size, self.sub = name, kind, count, code, size, sub
         self.dtype = np.dtype("<" + code) if kind in ("prim", "octet") else None
         self.unpack = struct.Struct("<" + code).unpack_from if kind in ("prim", "octet") else None
 
 
 @cache
-def layout(msg_class) -> tuple[_Field, ...]:
+def layout(msg_class: Any) -> tuple[_Field, ...]:
     """The CDR layout of a message class, compiled once from its rosidl field list."""
     fields = []
     for name, typ in msg_class.get_fields_and_field_types().items():
@@ -90,7 +90,7 @@ def _align(pos: int, n: int) -> int:
 
 
 # ---------------------------------------------------------------------------------------- decode
-def decode(data: bytes, msg_class):
+def decode(data: bytes, msg_class: Any) -> Any:
     """The message in ``data`` (serialized ``msg_class``) as nested namespaces with the message's
     field names: numbers as Python scalars, numeric arrays and sequences as read-only numpy views
     onto ``data``, strings as ``str``, string arrays and sequences as tuples. Not plain little-endian CDR:
@@ -114,14 +114,14 @@ class Decoder:
     kept, and each next message whose length fields and strings are byte-for-byte the same is read
     at the known offsets (a few µs); any other message is walked again."""
 
-    def __init__(self, msg_class):
+    def __init__(self, msg_class: Any) -> None:
         self.msg_class = msg_class
         self._shape: _Shape | None = None
         self.walks = 0  # messages that were not of the kept shape (the first one included)
         # a type with arrays of messages has no fixed shape worth keeping: plain decode()
         self._fixed = not _has_message_arrays(layout(msg_class))
 
-    def __call__(self, data: bytes):
+    def __call__(self, data: bytes) -> Any:
         shape = self._shape
         if shape is None or data[:2] != _CDR_LE or len(data) < shape.size or \
                 [data[s] for s in shape.slices] != shape.expected:
@@ -135,7 +135,7 @@ class Decoder:
         return shape.build(data)
 
 
-def _has_message_arrays(fields) -> bool:
+def _has_message_arrays(fields: Iterable[_Field]) -> bool:
     return any(f.kind == "msg" and (f.count is not None or _has_message_arrays(layout(f.sub))) for f in fields)
 
 
@@ -145,7 +145,7 @@ class _Shape:
     ``build`` is generated code, like ``dataclasses`` and ``namedtuple`` make theirs: one nested
     constructor expression with every number read at its fixed offset."""
 
-    def __init__(self, fields, data):
+    def __init__(self, fields: Iterable[_Field], data: bytes) -> None:
         walk = _Walk()
         template, self.size = _read_msg(fields, data, 4, walk)
         self.regions, self.numbers = walk.regions, walk.numbers
@@ -156,7 +156,7 @@ class _Shape:
         exec(f"def build(data):\n    return {body}\n", env)  # noqa: S102 - generated from the layout only
         self.build: Callable[[bytes], Any] = env["build"]
 
-    def _expr(self, ns, prefix, env) -> str:
+    def _expr(self, ns: SimpleNamespace, prefix: str, env: dict[str, Any]) -> str:
         parts = []
         for name, value in vars(ns).items():
             path = prefix + name
@@ -180,7 +180,8 @@ class _Shape:
         return "NS(" + ", ".join(parts) + ")"
 
 
-def _read_msg(fields, data, pos, shape, prefix=""):
+def _read_msg(fields: Iterable[_Field], data: bytes, pos: int, shape: _Walk | None,
+              prefix: str = "") -> tuple[SimpleNamespace, int]:
     ns = SimpleNamespace()
     for f in fields:
         value, pos = _read_field(f, data, pos, shape, prefix)
@@ -188,7 +189,7 @@ def _read_msg(fields, data, pos, shape, prefix=""):
     return ns, pos
 
 
-def _read_string(data, pos, shape):
+def _read_string(data: bytes, pos: int, shape: _Walk | None) -> tuple[str, int]:
     pos = _align(pos, 4)
     (n,) = _U32.unpack_from(data, pos)
     if pos + 4 + n > len(data):
@@ -198,7 +199,7 @@ def _read_string(data, pos, shape):
     return (data[pos + 4:pos + 3 + n].decode() if n else ""), pos + 4 + n
 
 
-def _read_field(f, data, pos, shape, prefix):
+def _read_field(f: _Field, data: bytes, pos: int, shape: _Walk | None, prefix: str) -> tuple[Any, int]:
     count = f.count
     if count == -1:
         pos = _align(pos, 4)
@@ -217,6 +218,7 @@ def _read_field(f, data, pos, shape, prefix):
             pos = _align(pos, f.size)
             if shape is not None:
                 shape.numbers[prefix + f.name] = (pos, f.dtype, None, f.unpack)
+            assert f.unpack is not None  # set for every 'prim' field (_Field.__init__)
             return f.unpack(data, pos)[0], pos + f.size
         if count:  # an empty sequence is not aligned
             pos = _align(pos, f.size)
@@ -229,7 +231,7 @@ def _read_field(f, data, pos, shape, prefix):
     if f.kind == "string":
         if count is None:
             return _read_string(data, pos, shape)
-        out = []
+        out: list[str | SimpleNamespace] = []  # strings here, messages below
         for _ in range(count):
             s, pos = _read_string(data, pos, shape)
             out.append(s)
@@ -247,7 +249,7 @@ def _read_field(f, data, pos, shape, prefix):
 
 
 # ---------------------------------------------------------------------------------------- encode
-def encode(msg, msg_class=None) -> bytes:
+def encode(msg: Any, msg_class: Any = None) -> bytes:
     """``msg`` (an rclpy message, or anything with its fields, e.g. what :func:`decode` returns, then
     with ``msg_class``) as little-endian CDR bytes, padding zeroed. The same bytes rclpy's
     ``serialize_message`` sends, up to the padding (which Fast DDS leaves uninitialised)."""
@@ -257,17 +259,17 @@ def encode(msg, msg_class=None) -> bytes:
     return bytes(buf)
 
 
-def _pad(buf: bytearray, n: int):
+def _pad(buf: bytearray, n: int) -> None:
     buf.extend(b"\x00" * (-(len(buf) - 4) % n))
 
 
-def _write_string(buf, s: str):
+def _write_string(buf: bytearray, s: str) -> None:
     raw = s.encode()
     _pad(buf, 4)
     buf += _U32.pack(len(raw) + 1) + raw + b"\x00"
 
 
-def _write_msg(fields, msg, buf):
+def _write_msg(fields: Iterable[_Field], msg: Any, buf: bytearray) -> None:
     for f in fields:
         value = getattr(msg, f.name)
         count = f.count
@@ -297,7 +299,7 @@ def _write_msg(fields, msg, buf):
 class _Walk:
     """What a layout walk records: the length fields and strings, and where the numbers are."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.regions: list = []   # (start, end) of every length field and string
         self.numbers: dict = {}   # path -> (pos, dtype, count | None, unpack)
 
@@ -314,7 +316,7 @@ class _Fields:
         object.__setattr__(self, "_strings", strings)
         object.__setattr__(self, "_children", children)
 
-    def __setattr__(self, name, value):
+    def __setattr__(self, name: str, value: Any) -> None:
         view = self._views.get(name)
         if view is not None:
             if isinstance(value, bytes) and len(value) == 1:  # an octet, as rclpy holds it
@@ -335,7 +337,7 @@ class _Fields:
         else:
             raise AttributeError(f"no settable field {name!r}")
 
-    def __getattr__(self, name):
+    def __getattr__(self, name: str) -> Any:
         for table in (self._views, self._children, self._strings):
             if name in table:
                 return table[name]
@@ -345,7 +347,7 @@ class _Fields:
 _BOOLS = (bool, np.bool_)
 
 
-def _value_check(dtype: np.dtype, shape: tuple):
+def _value_check(dtype: np.dtype, shape: tuple) -> Callable[[Any], bool | np.bool_]:
     """A fast test of a value for a field of ``dtype`` and ``shape`` (a few hundred ns)."""
     if dtype.kind == "f":
         if not shape:
@@ -377,7 +379,7 @@ class WireMessage(_Fields):
 
     __slots__ = ("msg_class", "buffer")
 
-    def __init__(self, template):
+    def __init__(self, template: Any) -> None:
         buffer = bytearray(encode(template))
         walk = _Walk()
         cls: Any = type(template)
@@ -386,7 +388,7 @@ class WireMessage(_Fields):
             raise AssertionError(f"layout walk ended at {end}, message has {len(buffer)} bytes")
         levels: dict = {"": ({}, {}, {})}
 
-        def level(prefix):  # (views, strings, children) of the nested message at ``prefix``
+        def level(prefix: str) -> tuple[dict, dict, dict]:  # (views, strings, children) of the nested message at ``prefix``
             if prefix not in levels:
                 parent, _, name = prefix[:-1].rpartition(".")
                 levels[prefix] = ({}, {}, {})
@@ -398,7 +400,7 @@ class WireMessage(_Fields):
             view = np.frombuffer(buffer, dtype, 1 if count is None else count, pos)
             level(prefix + "." if prefix else "")[0][name] = view.reshape(() if count is None else (count,))
 
-        def strings(ns, prefix):
+        def strings(ns: SimpleNamespace, prefix: str) -> None:
             for name, value in vars(ns).items():
                 if isinstance(value, SimpleNamespace):
                     strings(value, prefix + name + ".")
@@ -413,14 +415,14 @@ class WireMessage(_Fields):
         return bytes(self.buffer)
 
 
-def subscribe(node, topics: dict, on_message, qos) -> None:
+def subscribe(node: Any, topics: dict[str, Any], on_message: Callable[[str, Any], object], qos: Any) -> None:
     """Subscribe ``node`` to every ``topic: msg_class`` of ``topics`` as CDR bytes; each message is
     decoded (a :class:`Decoder` per topic) and handed to ``on_message(topic, msg)``. A message that
     does not decode is dropped and logged (at most once a second)."""
     for topic, msg_class in topics.items():
         decoder = Decoder(msg_class)
 
-        def callback(data, topic=topic, decoder=decoder):
+        def callback(data: bytes, topic: str = topic, decoder: Decoder = decoder) -> None:
             try:
                 msg = decoder(data)
             except ValueError as exc:

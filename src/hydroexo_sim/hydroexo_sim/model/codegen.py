@@ -18,6 +18,7 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+import numpy.typing as npt
 
 __all__ = ["compiled", "cache_dir", "codegen_enabled", "BufferedFunction", "NumpyFunction"]
 
@@ -86,7 +87,7 @@ class BufferedFunction:
         self._buf.set_arg(0, self.x.data)
         self._buf.set_res(0, self.y.data)
 
-    def __call__(self, x) -> np.ndarray:
+    def __call__(self, x: npt.ArrayLike) -> np.ndarray:
         np.copyto(self.x, x)
         self._eval()
         return self.y.copy()
@@ -115,7 +116,7 @@ class NumpyFunction:
         for i, a in enumerate(self._out):
             self._buf.set_res(i, a.data)
 
-    def __call__(self, *args) -> list[np.ndarray]:
+    def __call__(self, *args: npt.ArrayLike) -> list[np.ndarray]:
         for dst, x in zip(self._in, args, strict=True):
             dst[:] = np.ravel(x, order="F")
         self._eval()

@@ -11,6 +11,8 @@ All functions take CasADi symbols (``SX``/``MX``) or numbers and the frozen
 """
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 
 from .params import ExoParams
@@ -23,11 +25,13 @@ __all__ = [
     "load_flow_terms",
 ]
 
+Expr = Any  # CasADi SX/MX/DM or a number (CasADi is untyped here)
+
 # Joint rates -> absolute link rates: phi_dot = T q_dot (MODEL.md §1).
 _T = ca.DM([[1, 0, 0], [1, 1, 0], [1, 1, 1]])
 
 
-def link_angles(q):
+def link_angles(q: Expr) -> tuple[Expr, Expr, Expr]:
     """Absolute link angles φ1 = q1 + π, φ2 = φ1 + q2, φ3 = φ2 + q3 [rad] (MODEL.md §1)."""
     phi1 = q[0] + ca.pi
     phi2 = phi1 + q[1]
@@ -35,7 +39,7 @@ def link_angles(q):
     return phi1, phi2, phi3
 
 
-def contact_pose(p: ExoParams, q):
+def contact_pose(p: ExoParams, q: Expr) -> Expr:
     """x_e = [p_x, p_y, φ3] of the back-plate contact (m, m, rad), MODEL.md §3."""
     phi1, phi2, phi3 = link_angles(q)
     px = p.L_s * ca.cos(phi1) + p.L_t * ca.cos(phi2) + p.L_c * ca.cos(phi3)
@@ -43,7 +47,7 @@ def contact_pose(p: ExoParams, q):
     return ca.vertcat(px, py, phi3)
 
 
-def mass_matrix(p: ExoParams, q, beta):
+def mass_matrix(p: ExoParams, q: Expr, beta: Expr) -> Expr:
     """M_sp3(q) (3×3) [kg m^2], linear in β = [ZZ1, ZZ2, ZZ3, MY3, MX1, MX2, MX3].
 
     In absolute angles the kinetic energy is ½ φ̇ᵀ M_abs φ̇ with M_abs,ii = ZZ_i and couplings
@@ -60,19 +64,19 @@ def mass_matrix(p: ExoParams, q, beta):
     return _T.T @ m_abs @ _T
 
 
-def potential_energy(p: ExoParams, q, beta):
+def potential_energy(p: ExoParams, q: Expr, beta: Expr) -> Expr:
     """Gravitational potential energy [J] (zero datum at the ankle height)."""
     _, _, _, my3, mx1, mx2, mx3 = (beta[i] for i in range(7))
     phi1, phi2, phi3 = link_angles(q)
     return p.g * (mx1 * ca.sin(phi1) + mx2 * ca.sin(phi2) + mx3 * ca.sin(phi3) + my3 * ca.cos(phi3))
 
 
-def gravity(p: ExoParams, q, beta):
+def gravity(p: ExoParams, q: Expr, beta: Expr) -> Expr:
     """G_sp3(q) = ∂V/∂q (3,) [N m]; ``q`` must be a symbol."""
     return ca.gradient(potential_energy(p, q, beta), q)
 
 
-def coriolis_matrix(p: ExoParams, q, qd, beta):
+def coriolis_matrix(p: ExoParams, q: Expr, qd: Expr, beta: Expr) -> Expr:
     """C_sp3(q, q̇) (3×3) from the Christoffel symbols of M, so that Ṁ − 2C is skew (Property 2)."""
     M = mass_matrix(p, q, beta)
     dM = [ca.jacobian(M[:, j], q) for j in range(3)]  # dM[j][i, k] = ∂M_ij/∂q_k
@@ -88,36 +92,36 @@ def coriolis_matrix(p: ExoParams, q, qd, beta):
     return ca.vertcat(*rows)
 
 
-def inverse_dynamics(p: ExoParams, q, qd, qd_r, qdd_r, beta):
+def inverse_dynamics(p: ExoParams, q: Expr, qd: Expr, qd_r: Expr, qdd_r: Expr, beta: Expr) -> Expr:
     """M(q) q̈_r + C(q, q̇) q̇_r + G(q) (3,) [N m], the left side of (3)."""
     return mass_matrix(p, q, beta) @ qdd_r + coriolis_matrix(p, q, qd, beta) @ qd_r + gravity(p, q, beta)
 
 
 # ---------------------------------------------------------------------------------- hydraulics
-def cylinder_length(p: ExoParams, q):
+def cylinder_length(p: ExoParams, q: Expr) -> Expr:
     """ℓ_i(q_i) = sqrt(a² + b² + 2ab sin(q_i − q_i*)) (3,) [m], MODEL.md §4."""
     a, b = ca.DM(p.mount_a), ca.DM(p.mount_b)
     return ca.sqrt(a**2 + b**2 + 2 * a * b * ca.sin(q - ca.DM(p.q_star)))
 
 
-def cylinder_displacement(p: ExoParams, q):
+def cylinder_displacement(p: ExoParams, q: Expr) -> Expr:
     """x_L = ℓ(q) − ℓ(0) (3,) [m]."""
     return cylinder_length(p, q) - cylinder_length(p, ca.DM.zeros(3))
 
 
-def moment_arm(p: ExoParams, q):
+def moment_arm(p: ExoParams, q: Expr) -> Expr:
     """h_i = ∂x_Li/∂q_i = a b cos(q_i − q_i*) / ℓ_i(q_i) (3,) [m/rad], the diagonal of h in (6)."""
     a, b = ca.DM(p.mount_a), ca.DM(p.mount_b)
     return a * b * ca.cos(q - ca.DM(p.q_star)) / cylinder_length(p, q)
 
 
-def chamber_volumes(p: ExoParams, q):
+def chamber_volumes(p: ExoParams, q: Expr) -> tuple[Expr, Expr]:
     """V1 = V_h1 + A1 x_L, V2 = V_h2 − A2 x_L (each (3,)) [m^3], below (1)."""
     xL = cylinder_displacement(p, q)
     return ca.DM(p.Vh1) + ca.DM(p.A1) * xL, ca.DM(p.Vh2) - ca.DM(p.A2) * xL
 
 
-def _metering_drops(p: ExoParams, u, p1, p2):
+def _metering_drops(p: ExoParams, u: Expr, p1: Expr, p2: Expr) -> tuple[Expr, Expr]:
     """ΔP1, ΔP2 across the metering edge each chamber is connected to, by the spool direction [Pa]:
     u ≥ 0: supply → chamber 1 (P_s − P1), chamber 2 → tank (P2 − P_r); u < 0 the mirror image.
     Both are ≥ 0 while P_r ≤ P ≤ P_s."""
@@ -127,7 +131,7 @@ def _metering_drops(p: ExoParams, u, p1, p2):
     return dp1, dp2
 
 
-def valve_flows(p: ExoParams, u, p1, p2):
+def valve_flows(p: ExoParams, u: Expr, p1: Expr, p2: Expr) -> tuple[Expr, Expr]:
     """Q1 = k_q1 u sqrt|ΔP1| (into chamber 1), Q2 = k_q2 u sqrt|ΔP2| (out of chamber 2) [m^3/s], (1).
 
     Eq. (1) as the paper writes it, the controllers' design model: the flow takes the sign of u
@@ -138,7 +142,7 @@ def valve_flows(p: ExoParams, u, p1, p2):
     return ca.DM(p.kq1) * u * ca.sqrt(ca.fabs(dp1)), ca.DM(p.kq2) * u * ca.sqrt(ca.fabs(dp2))
 
 
-def orifice_flows(p: ExoParams, u, p1, p2):
+def orifice_flows(p: ExoParams, u: Expr, p1: Expr, p2: Expr) -> tuple[Expr, Expr]:
     """Q1 (into chamber 1), Q2 (out of chamber 2) [m^3/s] of the physical orifice law, MODEL.md §4.
 
     Each metering edge passes k u sgn(ΔP) sqrt|ΔP|: the flow follows the pressure drop, so a
@@ -150,17 +154,17 @@ def orifice_flows(p: ExoParams, u, p1, p2):
             ca.DM(p.kq2) * u * ca.sign(dp2) * ca.sqrt(ca.fabs(dp2)))
 
 
-def relief_flow(p: ExoParams, pressure):
+def relief_flow(p: ExoParams, pressure: Expr) -> Expr:
     """Q_rv = k_rv max(0, P − P_crack) out of a chamber to tank [m^3/s] (MODEL.md §4)."""
     return p.k_relief * ca.fmax(0, pressure - p.P_crack)
 
 
-def check_flow(p: ExoParams, pressure):
+def check_flow(p: ExoParams, pressure: Expr) -> Expr:
     """Q_cv = k_cv max(0, P_r − P) from tank into a chamber [m^3/s], the anti-cavitation valve."""
     return p.k_check * ca.fmax(0, p.Pr - pressure)
 
 
-def chamber_pressure_rates(p: ExoParams, q, qd, q_in1, q_in2):
+def chamber_pressure_rates(p: ExoParams, q: Expr, qd: Expr, q_in1: Expr, q_in2: Expr) -> tuple[Expr, Expr]:
     """Ṗ1, Ṗ2 (each (3,)) [Pa/s] of chambers receiving the net flows q_in1, q_in2 [m^3/s] (1):
 
     Ṗ1 = β_e/V1 (−A1 h q̇ + Q_in1), Ṗ2 = β_e/V2 (A2 h q̇ + Q_in2).
@@ -171,7 +175,8 @@ def chamber_pressure_rates(p: ExoParams, q, qd, q_in1, q_in2):
     return p.beta_e / V1 * (-A1 * h * qd + q_in1), p.beta_e / V2 * (A2 * h * qd + q_in2)
 
 
-def pressure_rates(p: ExoParams, q, qd, p1, p2, u, d31=0, d32=0):
+def pressure_rates(p: ExoParams, q: Expr, qd: Expr, p1: Expr, p2: Expr, u: Expr, d31: Expr = 0,
+                   d32: Expr = 0) -> tuple[Expr, Expr]:
     """Ṗ1, Ṗ2 (each (3,)) [Pa/s] of (1), with the lumped flow disturbances D̃31, D̃32 [m^3/s].
 
     The design model: eq. (1)'s flow law, no relief or check valves (see :func:`circuit_flows`).
@@ -180,7 +185,7 @@ def pressure_rates(p: ExoParams, q, qd, p1, p2, u, d31=0, d32=0):
     return chamber_pressure_rates(p, q, qd, Q1 + d31, -Q2 + d32)
 
 
-def circuit_flows(p: ExoParams, u, p1, p2):
+def circuit_flows(p: ExoParams, u: Expr, p1: Expr, p2: Expr) -> tuple[Expr, Expr, Expr, Expr]:
     """The plant's net flows into chamber 1 and chamber 2 and its valve flows, by ``p.flow_law``.
 
     Returns (Q_in1, Q_in2, relief (6,), check (6,)) [m^3/s]; relief and check are ordered
@@ -201,18 +206,19 @@ def circuit_flows(p: ExoParams, u, p1, p2):
     return Q1 + net[0:3], -Q2 + net[3:6], relief, check
 
 
-def plant_pressure_rates(p: ExoParams, q, qd, p1, p2, u, d31=0, d32=0):
+def plant_pressure_rates(p: ExoParams, q: Expr, qd: Expr, p1: Expr, p2: Expr, u: Expr, d31: Expr = 0,
+                         d32: Expr = 0) -> tuple[Expr, Expr]:
     """Ṗ1, Ṗ2 (each (3,)) [Pa/s] of the simulated machine: :func:`circuit_flows` and D̃31, D̃32."""
     q_in1, q_in2, _, _ = circuit_flows(p, u, p1, p2)
     return chamber_pressure_rates(p, q, qd, q_in1 + d31, q_in2 + d32)
 
 
-def actuator_torque(p: ExoParams, q, p1, p2):
+def actuator_torque(p: ExoParams, q: Expr, p1: Expr, p2: Expr) -> Expr:
     """τ_i = (P1i A1i − P2i A2i) ∂x_Li/∂q_i (3,) [N m], (1)."""
     return (ca.DM(p.A1) * p1 - ca.DM(p.A2) * p2) * moment_arm(p, q)
 
 
-def load_flow_terms(p: ExoParams, q, u_sign_positive, p1, p2):
+def load_flow_terms(p: ExoParams, q: Expr, u_sign_positive: Expr, p1: Expr, p2: Expr) -> tuple[Expr, Expr]:
     """Terms of (6): the diagonals of q_v [m^2/rad] and of K_q [m^2/(s V)], both (3,).
 
     q_v,i = (A1i²/V1i + A2i²/V2i) h_i,
@@ -230,12 +236,13 @@ def load_flow_terms(p: ExoParams, q, u_sign_positive, p1, p2):
     return qv, Kq
 
 
-def interaction_force(p: ExoParams, x_h, x_e, d1=0):
+def interaction_force(p: ExoParams, x_h: Expr, x_e: Expr, d1: Expr = 0) -> Expr:
     """F_hm = K (x_h − x_e) + D̃1 (3,) [N, N, N m], the first equation of (1)."""
     return ca.DM(p.K) * (x_h - x_e) + d1
 
 
-def forward_dynamics(p: ExoParams, q, qd, p1, p2, f_hm, beta, d2=0):
+def forward_dynamics(p: ExoParams, q: Expr, qd: Expr, p1: Expr, p2: Expr, f_hm: Expr, beta: Expr,
+                     d2: Expr = 0) -> Expr:
     """q̈ (3,) [rad/s^2] from the third equation of (1), joint damping B included:
 
     M q̈ = τ_act + Jᵀ F_hm − C q̇ − G − B q̇ − D̃2.  ``q`` must be a symbol (J, G are derivatives).

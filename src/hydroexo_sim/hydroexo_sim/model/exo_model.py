@@ -13,6 +13,7 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+import numpy.typing as npt
 
 from . import equations as eq
 from .codegen import BufferedFunction, NumpyFunction
@@ -95,7 +96,7 @@ class _Callers:
             setattr(self, name, NumpyFunction(getattr(f, name)))
 
 
-def _vec3(name: str, x) -> np.ndarray:
+def _vec3(name: str, x: npt.ArrayLike) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     if a.shape != (3,):
         raise ValueError(f"{name} must have shape (3,), got {a.shape}")
@@ -133,7 +134,7 @@ class ExoModel:
         """The same machine carrying a point load on the shank (changes β1 and β5 only)."""
         return ExoModel(self.params.with_shank_load(mass_kg, at_m))
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[type[ExoModel], tuple[ExoParams]]:
         """Pickled as its parameters (the compiled functions are rebuilt, or taken from the cache)."""
         return (ExoModel, (self.params,))
 
@@ -147,11 +148,11 @@ class ExoModel:
         return self._beta
 
     # ---------------------------------------------------------------- kinematics
-    def contact_pose(self, q) -> np.ndarray:
+    def contact_pose(self, q: npt.ArrayLike) -> np.ndarray:
         """x_e(q) = [p_x (m), p_y (m), φ3 (rad)] of the back-plate contact, MODEL.md §3."""
         return self._n.pose(_vec3("q", q))[0]
 
-    def contact_poses(self, Q) -> np.ndarray:
+    def contact_poses(self, Q: npt.ArrayLike) -> np.ndarray:
         """x_e for many postures at once: ``Q`` (3, n) -> (3, n), through the C-compiled map of
         contact_pose over _POSE_CHUNK postures (the VM map costs ≈ 0.5 µs per posture, 20 times
         this, and the plant samples the human motion 9 times per control period)."""
@@ -168,11 +169,11 @@ class ExoModel:
             out[:, i:i + m] = self._pose_map(chunk.ravel()).reshape(_POSE_CHUNK, 3)[:m].T
         return out
 
-    def contact_jacobian(self, q) -> np.ndarray:
+    def contact_jacobian(self, q: npt.ArrayLike) -> np.ndarray:
         """J(q) = ∂x_e/∂q (3×3)."""
         return self._n.pose(_vec3("q", q))[1]
 
-    def invkine(self, x_e) -> np.ndarray:
+    def invkine(self, x_e: npt.ArrayLike) -> np.ndarray:
         """q = invkine(x_e) (3,) in closed form on the knee-flexed branch q2 > 0.
 
         Raises :class:`WorkspaceError` if the hip point implied by ``x_e`` is out of reach or
@@ -198,23 +199,24 @@ class ExoModel:
         return np.array([q1, q2, q3])
 
     # ---------------------------------------------------------------- rigid-body dynamics
-    def mass_matrix(self, q, beta=None) -> np.ndarray:
+    def mass_matrix(self, q: npt.ArrayLike, beta: npt.ArrayLike | None = None) -> np.ndarray:
         """M_sp3(q) (3×3) [kg m^2]; ``beta`` defaults to the model's own."""
         return self._n.M(_vec3("q", q), self._beta if beta is None else beta)[0]
 
-    def coriolis_matrix(self, q, qd, beta=None) -> np.ndarray:
+    def coriolis_matrix(self, q: npt.ArrayLike, qd: npt.ArrayLike, beta: npt.ArrayLike | None = None) -> np.ndarray:
         """C_sp3(q, q̇) (3×3) [kg m^2/s] (Christoffel form: Ṁ − 2C skew-symmetric)."""
         return self._n.C(_vec3("q", q), _vec3("qd", qd), self._beta if beta is None else beta)[0]
 
-    def gravity(self, q, beta=None) -> np.ndarray:
+    def gravity(self, q: npt.ArrayLike, beta: npt.ArrayLike | None = None) -> np.ndarray:
         """G_sp3(q) (3,) [N m], the gradient of the potential energy."""
         return self._n.G(_vec3("q", q), self._beta if beta is None else beta)[0]
 
-    def potential_energy(self, q, beta=None) -> float:
+    def potential_energy(self, q: npt.ArrayLike, beta: npt.ArrayLike | None = None) -> float:
         """Gravitational potential energy [J], datum at the ankle."""
         return float(self._n.V(_vec3("q", q), self._beta if beta is None else beta)[0][0])
 
-    def regressor(self, q, qd, qd_r, qdd_r):
+    def regressor(self, q: npt.ArrayLike, qd: npt.ArrayLike, qd_r: npt.ArrayLike,
+                  qdd_r: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """(f0 (3,), Y (3×7)) with M q̈_r + C(q, q̇) q̇_r + G = f0 + Y β, eq. (3).
 
         f0 is identically zero here: every inertial quantity is in β, the lengths are known.
@@ -223,52 +225,54 @@ class ExoModel:
         return f0, Y
 
     # ---------------------------------------------------------------- hydraulics
-    def cylinder_displacement(self, q) -> np.ndarray:
+    def cylinder_displacement(self, q: npt.ArrayLike) -> np.ndarray:
         """x_L(q) = ℓ(q) − ℓ(0) (3,) [m], MODEL.md §4."""
         return self._n.cyl(_vec3("q", q))[0]
 
-    def moment_arm(self, q) -> np.ndarray:
+    def moment_arm(self, q: npt.ArrayLike) -> np.ndarray:
         """h = ∂x_L/∂q (3,) [m/rad], the diagonal of h in (6)."""
         return self._n.cyl(_vec3("q", q))[1]
 
-    def chamber_volumes(self, q):
+    def chamber_volumes(self, q: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """(V1, V2), each (3,) [m^3]."""
         _, _, V1, V2 = self._n.cyl(_vec3("q", q))
         return V1, V2
 
-    def cylinder_state(self, q):
+    def cylinder_state(self, q: npt.ArrayLike) -> tuple[np.ndarray, ...]:
         """(x_L, h, V1, V2), each (3,), in one call (see the single-quantity methods for units)."""
         return tuple(self._n.cyl(_vec3("q", q)))
 
-    def valve_flows(self, u, p1, p2):
+    def valve_flows(self, u: npt.ArrayLike, p1: npt.ArrayLike, p2: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """(Q1, Q2), each (3,) [m^3/s], the flow law of (1) with its sign switch on u."""
         Q1, Q2 = self._n.flows(_vec3("u", u), _vec3("p1", p1), _vec3("p2", p2))
         return Q1, Q2
 
-    def pressure_rates(self, q, qd, p1, p2, u):
+    def pressure_rates(self, q: npt.ArrayLike, qd: npt.ArrayLike, p1: npt.ArrayLike, p2: npt.ArrayLike,
+                       u: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """(Ṗ1, Ṗ2), each (3,) [Pa/s], eq. (1) without disturbances."""
         a, b = self._n.prates(_vec3("q", q), _vec3("qd", qd), _vec3("p1", p1), _vec3("p2", p2), _vec3("u", u))
         return a, b
 
-    def actuator_torque(self, q, p1, p2) -> np.ndarray:
+    def actuator_torque(self, q: npt.ArrayLike, p1: npt.ArrayLike, p2: npt.ArrayLike) -> np.ndarray:
         """τ_act (3,) [N m] = (P1 A1 − P2 A2) ∂x_L/∂q."""
         return self._n.tau(_vec3("q", q), _vec3("p1", p1), _vec3("p2", p2))[0]
 
-    def load_force(self, p1, p2) -> np.ndarray:
+    def load_force(self, p1: npt.ArrayLike, p2: npt.ArrayLike) -> np.ndarray:
         """P_L = A1 P1 − A2 P2 (3,) [N], below (6)."""
         return self.params.A1 * _vec3("p1", p1) - self.params.A2 * _vec3("p2", p2)
 
-    def interaction_force(self, x_h, x_e) -> np.ndarray:
+    def interaction_force(self, x_h: npt.ArrayLike, x_e: npt.ArrayLike) -> np.ndarray:
         """F_hm = K (x_h − x_e) (3,) [N, N, N m] (the first equation of (1), D̃1 = 0)."""
         return self.params.K * (_vec3("x_h", x_h) - _vec3("x_e", x_e))
 
-    def forward_dynamics(self, q, qd, p1, p2, f_hm) -> np.ndarray:
+    def forward_dynamics(self, q: npt.ArrayLike, qd: npt.ArrayLike, p1: npt.ArrayLike, p2: npt.ArrayLike,
+                         f_hm: npt.ArrayLike) -> np.ndarray:
         """q̈ (3,) [rad/s^2] of the third equation of (1), joint damping included."""
         return self._n.fd(_vec3("q", q), _vec3("qd", qd), _vec3("p1", p1), _vec3("p2", p2),
                           _vec3("f_hm", f_hm), self._beta)[0]
 
     # ---------------------------------------------------------------- convenience
-    def static_chamber1_pressure(self, q, p2) -> np.ndarray:
+    def static_chamber1_pressure(self, q: npt.ArrayLike, p2: npt.ArrayLike) -> np.ndarray:
         """P1 that balances gravity at rest with chamber-2 pressure ``p2``: τ_act(q, P1, P2) = G(q) [Pa]."""
         h = self.moment_arm(q)
         return (self.gravity(q) / h + self.params.A2 * _vec3("p2", p2)) / self.params.A1

@@ -151,7 +151,7 @@ class ExoParams:
         return cls.from_dict(load_yaml(path), source=path)
 
     @classmethod
-    def from_dict(cls, data: dict, source=None) -> ExoParams:
+    def from_dict(cls, data: dict, source: str | Path | None = None) -> ExoParams:
         """Validate a nested mapping of the ``exoskeleton.yaml`` form; errors name ``source`` and the key."""
         top = read_section(data, _SCHEMA, source)
         links = read_section(top["links"], _LINKS, source, "links.")
@@ -190,7 +190,7 @@ class ExoParams:
         params.validate(source)
         return params
 
-    def validate(self, source=None) -> None:
+    def validate(self, source: str | Path | None = None) -> None:
         """Cross-field physical checks (each raises :class:`ConfigError` naming the key)."""
         for i, joint in enumerate(("ankle", "knee", "hip")):
             check(self.A2[i] < self.A1[i], source, f"cylinders.annulus_area_m2[{i}]",
