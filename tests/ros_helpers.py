@@ -59,3 +59,42 @@ class Procs:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+
+class LineWatcher:
+    """Reads a process's text output in a thread; :meth:`wait_for` blocks until a line contains a
+    text (what the process says it did), instead of sleeping a fixed time. ``text`` afterwards
+    holds everything read."""
+
+    def __init__(self, proc):
+        import threading
+
+        self.proc, self.lines = proc, []
+        self._cond = threading.Condition()
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            with self._cond:
+                self.lines.append(line)
+                self._cond.notify_all()
+        with self._cond:
+            self._cond.notify_all()
+
+    def wait_for(self, needle: str, timeout: float = 60.0) -> str:
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                hit = next((line for line in self.lines if needle in line), None)
+                if hit is not None:
+                    return hit
+                left = deadline - time.monotonic()
+                if left <= 0 or (self.proc.poll() is not None and not self._thread.is_alive()):
+                    raise AssertionError(f"no line with {needle!r} within {timeout:g} s; output:\n" + "".join(self.lines))
+                self._cond.wait(min(left, 0.5))
+
+    @property
+    def text(self) -> str:
+        self._thread.join(timeout=30)
+        return "".join(self.lines)

@@ -28,15 +28,22 @@ def main():
     got = {}
     pubs = [node.create_publisher(t, n, T.QOS) for t, n in
             ((JointState, T.JOINT_STATES), (ActuatorState, T.ACTUATOR_STATE), (WrenchStamped, T.WRENCH))]
-    node.create_subscription(ValveCommand, T.VALVE_COMMAND,
-                             lambda m: got.__setitem__(T.stamp_ns(m.header), np.array(m.u)), T.QOS)
+    sub = node.create_subscription(ValveCommand, T.VALVE_COMMAND,
+                                   lambda m: got.__setitem__(T.stamp_ns(m.header), np.array(m.u)), T.QOS)
+
+    def connected() -> bool:
+        """Every link of the graph is matched: intent and motion read joint states and wrench, the
+        motion node the pressures and the intent, this driver the commands."""
+        return (pubs[0].get_subscription_count() >= 2 and pubs[1].get_subscription_count() >= 1
+                and pubs[2].get_subscription_count() >= 2 and sub.get_publisher_count() >= 1
+                and node.count_publishers(T.MOTION_INTENT) >= 1 and node.count_subscribers(T.MOTION_INTENT) >= 1)
+
     t0 = time.monotonic()
-    while pubs[0].get_subscription_count() < 2 or node.count_publishers(T.VALVE_COMMAND) < 1:
+    while not connected():
         rclpy.spin_once(node, timeout_sec=0.05)
         if time.monotonic() - t0 > 30:
             print(json.dumps({"error": "controller nodes not found"}))
             return 1
-    time.sleep(0.5)
     traj_err = []
     qd = np.zeros(3)
     for k in range(N):

@@ -19,11 +19,12 @@ RANKS = {
     "hydroexo_control.controllers": 10, "hydroexo_control.validation": 10,
     "hydroexo_control.runs": 11, "hydroexo_control.recording": 11, "hydroexo_control.realtime": 11,
     "hydroexo_control.ros": 12,
-    "hydroexo_control.nodes": 13, "hydroexo_control.experiments": 13,
-    "hydroexo_control.bag": 13,  # the bag reader; its CLI is an entry point too
-    "hydroexo_control.bringup": 14, "hydroexo_control.echo": 14,
-    "hydroexo_control.bench_ring": 14,
-    "hydroexo_control.bench": 15,
+    "hydroexo_control.monitor": 13,  # the monitor node's concerns (samples, status, summary)
+    "hydroexo_control.nodes": 14, "hydroexo_control.experiments": 14,
+    "hydroexo_control.bag": 14,  # the bag reader; its CLI is an entry point too
+    "hydroexo_control.bringup": 15, "hydroexo_control.echo": 15,
+    "hydroexo_control.bench_ring": 15,
+    "hydroexo_control.bench": 16,
 }
 
 #: third-party top-level module -> the package.xml dependency that provides it
@@ -61,9 +62,8 @@ def _imports(name: str, path: Path, is_package: bool):
 def _part(module: str) -> str | None:
     best = None
     for key in RANKS:
-        if module == key or module.startswith(key + "."):
-            if best is None or len(key) > len(best):
-                best = key
+        if (module == key or module.startswith(key + ".")) and (best is None or len(key) > len(best)):
+            best = key
     return best
 
 

@@ -1,7 +1,11 @@
 """The benchmark suite runs (quick mode) and reports every quantity; no timing is asserted."""
 import json
 
+import pytest
+
 from hydroexo_control.bench import main
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]  # starts ROS 2 processes (make test-fast leaves these out)
 
 
 def test_quick_bench_reports_every_quantity(tmp_path, capsys):

@@ -17,6 +17,8 @@ import yaml
 
 from hydroexo_control.echo import format_message
 
+pytestmark = pytest.mark.ros  # starts ROS 2 processes (make test-fast leaves these out)
+
 TOPIC = "/hydroexo/valve_command"
 TOKEN = f"echo-test-{os.getpid()}"  # header.frame_id of this run's publisher
 

@@ -124,3 +124,17 @@ def test_saturate_clips_and_zeroes_non_finite_commands():
     np.testing.assert_array_equal(u, [10.0, -3.0, -10.0, 10.0, 0.0, 0.0, 0.0, 10.0, 0.0])
     np.testing.assert_array_equal(sat, [True, False, False, False, True, True, True, True, False])
     assert np.isnan(u_raw[6])  # the input is left alone
+
+
+def test_the_intent_refuses_to_run_before_reset(model, gains):
+    """update() before reset() is a clear error, not arithmetic on an unset state (a typing change
+    once made the guard unreachable)."""
+    from hydroexo_control.controllers.cascade import make_intent
+
+    intent = make_intent("farc", model, gains, "c2")
+    with pytest.raises(RuntimeError, match="before reset"):
+        intent.update(0.0, None)
+    with pytest.raises(ValueError, match="outside its projection bounds"):
+        intent.reset(np.array([5.0, 5.0, 5.0]))
+    with pytest.raises(RuntimeError, match="before reset"):  # a refused reset leaves it unset
+        intent.update(0.0, None)

@@ -9,6 +9,8 @@ import pytest
 from hydroexo_control.realtime import CpuWakeupLatency, set_fifo_priority, wakeup_lateness
 from ros_helpers import ROOT, ros_env
 
+pytestmark = pytest.mark.ros  # starts ROS 2 processes (make test-fast leaves these out)
+
 ROOT_USER = hasattr(os, "geteuid") and os.geteuid() == 0
 
 

@@ -568,12 +568,10 @@ def test_the_summary_keeps_the_answer_the_plant_applied(mode):
     watchdog, NaN internals): the real one in both modes, so a clean run does not read as
     non-finite. Safe then real (a stale-data fault): lockstep steps on the first, the safe one;
     realtime takes the newest command at its next tick, the real one."""
-    from types import SimpleNamespace
 
-    from hydroexo_control.nodes.monitor_node import _TYPES, MonitorNode
+    from hydroexo_control.monitor import SampleLog
     from hydroexo_control.ros import conversions as C
     from hydroexo_control.ros import topics as T
-    from hydroexo_control.ros.wire import Decoder
     from test_conversions import _cmd
 
     cmd = _cmd(np.random.default_rng(1), 0.005, True)
@@ -589,12 +587,13 @@ def test_the_summary_keeps_the_answer_the_plant_applied(mode):
     safe_state = serialize_message(st)
 
     def ingest(commands, states):
-        raw = {topic: [] for topic in _TYPES}
-        raw[T.VALVE_COMMAND], raw[T.CONTROLLER_STATE] = commands, states
-        fake = SimpleNamespace(raw=raw, samples={}, saturation_count=0, run=SimpleNamespace(mode=mode),
-                               decoders={t: Decoder(c) for t, c in _TYPES.items() if t != T.DIAGNOSTICS})
-        MonitorNode.ingest(fake)
-        return fake.samples[ns]
+        log = SampleLog(mode)
+        for data in commands:
+            log.add(T.VALVE_COMMAND, data)
+        for data in states:
+            log.add(T.CONTROLLER_STATE, data)
+        log.ingest()
+        return log.samples[ns]
 
     slot = ingest([real_u, safe_u], [real_state, safe_state])
     np.testing.assert_array_equal(slot["u"], cmd.u)

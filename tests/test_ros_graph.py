@@ -3,14 +3,15 @@ import json
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 import yaml
 
 from hydroexo_control.experiments import RunSpec, load_scenario, simulate
-from ros_helpers import ROOT, Procs, alive, ros_env
+from ros_helpers import ROOT, LineWatcher, Procs, alive, ros_env
+
+pytestmark = pytest.mark.ros  # starts ROS 2 processes (make test-fast leaves these out)
 
 KEYS = ("force_rms", "force_peak", "force_rms_last_period", "track_rms", "track_peak", "u_peak", "theta_q_final",
         "theta_q_observer_final", "theta_f_final")
@@ -144,14 +145,13 @@ def test_sigterm_stops_the_graph_cleanly_and_writes_the_summary(tmp_path):
     out = tmp_path / "run"
     env = ros_env(tmp_path)
     with Procs() as procs:
-        p = procs.start(["-m", "hydroexo_control.bringup", "--out", str(out), "--quiet", "--scenario", "set3",
+        p = procs.start(["-m", "hydroexo_control.bringup", "--out", str(out), "--scenario", "set3",
                          "--low-level", "c2", "--duration", "16", "--no-record"], env)
-        t0 = time.monotonic()
-        while not (out / "logs").exists() or time.monotonic() - t0 < 6:
-            time.sleep(0.2)
-            assert time.monotonic() - t0 < 60
+        watch = LineWatcher(p)
+        watch.wait_for("[monitor] t =")  # the run is under way: the monitor has seen samples
         p.send_signal(signal.SIGTERM)
-        text, _ = p.communicate(timeout=60)
+        p.wait(timeout=60)
+        text = watch.text
     assert p.returncode == 130, text
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"] is True and summary["stopped_by"] == "SIGTERM"

@@ -20,7 +20,9 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from hydroexo_control.ros import topics as T
-from ros_helpers import ROOT, Procs, alive, ros_env
+from ros_helpers import ROOT, LineWatcher, Procs, alive, ros_env
+
+pytestmark = pytest.mark.ros  # starts ROS 2 processes (make test-fast leaves these out)
 
 Q0 = [-2.2, 0.3, -0.2]
 
@@ -38,11 +40,16 @@ class Harness:
                      ((T.JOINT_STATES, JointState), (T.ACTUATOR_STATE, ActuatorState), (T.WRENCH, WrenchStamped),
                       (T.MOTION_INTENT, MotionIntent))}
         self.commands, self.diag = {}, []
-        self.node.create_subscription(ValveCommand, T.VALVE_COMMAND,
-                                      lambda m: self.commands.__setitem__(T.stamp_ns(m.header), m), T.QOS_RECORD)
+        self.sub_cmd = self.node.create_subscription(
+            ValveCommand, T.VALVE_COMMAND, lambda m: self.commands.__setitem__(T.stamp_ns(m.header), m), T.QOS_RECORD)
         self.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, lambda m: self.diag.extend(m.status),
                                       T.QOS_RECORD)
         self.node.create_subscription(JointState, T.JOINT_STATES, lambda m: None, T.QOS)  # counts as a listener
+
+    def matched(self) -> bool:
+        """Discovery is complete both ways: the motion node reads every topic this harness publishes
+        and this harness reads the motion node's commands (reliable QoS then delivers every sample)."""
+        return all(p.get_subscription_count() >= 1 for p in self.pubs.values()) and self.sub_cmd.get_publisher_count() >= 1
 
     def spin_until(self, cond, timeout=30.0):
         t0 = time.monotonic()
@@ -99,9 +106,7 @@ def _motion_node_and_harness(tmp_path, motion_params=None):
                                   str(params)], env)
         run.h = Harness(env)
         try:
-            run.h.spin_until(lambda: run.h.pubs[T.JOINT_STATES].get_subscription_count() >= 1
-                             and run.h.node.count_publishers(T.VALVE_COMMAND) >= 1)
-            time.sleep(0.5)
+            run.h.spin_until(run.h.matched)
             yield run
         finally:
             run.h.close()
@@ -186,16 +191,14 @@ def test_stale_intent_makes_the_motion_node_command_zero_flow(tmp_path):
             procs.start([str(ROOT / "tests" / "relay_node.py"), "/relay/motion_intent", "/hydroexo/motion_intent",
                          "300000000"], env)
             motion = procs.start(["-m", "hydroexo_control.nodes.motion_node", *args], env)
-            # the harness must hear the motion node before the (fast) run starts
-            h.spin_until(lambda: h.node.count_publishers(T.VALVE_COMMAND) >= 1
+            # the harness must hear the motion node before the (fast) run starts: its reader has
+            # matched the motion node's writer, and the relay forwards the intent
+            h.spin_until(lambda: h.sub_cmd.get_publisher_count() >= 1
                          and h.node.count_publishers(T.MOTION_INTENT) >= 1, 60)
-            t0 = time.monotonic()
-            h.spin_until(lambda: time.monotonic() - t0 > 1.0)
             plant = procs.start(["-m", "hydroexo_control.nodes.plant_node", *args], env)
             h.spin_until(lambda: plant.poll() is not None, 120)  # collect while it runs
             h.spin_until(lambda: any(s.name == "hydroexo_motion" and "stale" in s.message for s in h.diag), 10)
-            for _ in range(20):
-                h.ex.spin_once(timeout_sec=0.05)
+            h.spin_until(lambda: len(h.commands) >= 601, 10)  # the last answers may still be on their way
         finally:
             h.close()
         motion.send_signal(signal.SIGINT)
@@ -235,8 +238,8 @@ def test_realtime_plant_closes_the_valves_when_commands_stop(tmp_path):
         try:
             plant = procs.start(["-m", "hydroexo_control.nodes.plant_node", "--ros-args", "--params-file", str(params)], env)
             h.spin_until(lambda: plant.poll() is not None, 60)
-            for _ in range(10):
-                h.ex.spin_once(timeout_sec=0.05)
+            h.spin_until(lambda: any(s.name == "hydroexo_plant" and any(kv.key == "final" and kv.value == "True"
+                                                                        for kv in s.values) for s in h.diag), 10)
         finally:
             h.close()
         out, _ = plant.communicate(timeout=20)
@@ -249,9 +252,10 @@ def test_realtime_plant_closes_the_valves_when_commands_stop(tmp_path):
     assert int(stale) > 100
 
 
-def _bringup(tmp_path, args, env):
+def _bringup(tmp_path, args, env, quiet=True):
     out = tmp_path / "run"
-    return out, [sys.executable, "-m", "hydroexo_control.bringup", "--out", str(out), "--quiet", *args]
+    return out, [sys.executable, "-m", "hydroexo_control.bringup", "--out", str(out), *(["--quiet"] if quiet else []),
+                 *args]
 
 
 def _published(log_text: str, what: str) -> int:
@@ -267,13 +271,13 @@ def test_a_killed_node_stops_the_graph_and_the_bag_keeps_what_was_recorded(tmp_p
     from hydroexo_control.bag import bag_info
 
     env = ros_env(tmp_path)
-    out, cmd = _bringup(tmp_path, ["--scenario", "set3", "--duration", "60", "--layout", "separate"], env)
+    out, cmd = _bringup(tmp_path, ["--scenario", "set3", "--duration", "60", "--layout", "separate"], env,
+                        quiet=False)
     with Procs() as procs:
         p = procs.start(cmd[1:], env)
-        t0 = time.monotonic()
-        while not (out / "params.yaml").exists() or time.monotonic() - t0 < 5:
-            time.sleep(0.1)
-            assert time.monotonic() - t0 < 60
+        watch = LineWatcher(p)
+        watch.wait_for("nodes up")  # the launcher saw every node start
+        watch.wait_for("[monitor] t =")  # samples flow: the monitor has seen some
         pid = None
         mod = "monitor_node" if victim == "hydroexo_monitor" else "motion_node"
         for proc in Path("/proc").iterdir():
@@ -286,7 +290,8 @@ def test_a_killed_node_stops_the_graph_and_the_bag_keeps_what_was_recorded(tmp_p
         assert pid is not None
         subprocess.run(["kill", "-KILL", str(pid)], check=True)
         t_kill = time.monotonic()
-        text, _ = p.communicate(timeout=60)
+        p.wait(timeout=60)
+        text = watch.text
         t_done = time.monotonic()
     assert p.returncode == 1, text
     assert f"node {victim} died" in text

@@ -48,6 +48,7 @@ class MotionIntentController:
         self.gamma = np.concatenate([gains.gamma_k_theta * self.kf0, gains.gamma_delta * self.kf0])
         self.lo = np.concatenate([self.kf0 * gains.k_theta_scale[0], gains.delta_min])
         self.hi = np.concatenate([self.kf0 * gains.k_theta_scale[1], gains.delta_max])
+        self._reset_done = False
         self.theta_f: np.ndarray = np.full(6, np.nan)  # set by reset()
 
     @property
@@ -57,12 +58,14 @@ class MotionIntentController:
     def reset(self, x_e0: npt.ArrayLike, t0: float = 0.0) -> None:
         """Start at the exoskeleton's pose x_e(0): Δ̂1n(0) = x_e(0) (so x_m(0) = x_e(0)), x1 = 0."""
         x_e0 = np.asarray(x_e0, dtype=float)
+        self._reset_done = False
         self.x1 = np.zeros(3)
         self.x1d = np.zeros(3)
         self.theta_f = np.concatenate([self.kf0, x_e0])
         if np.any(self.theta_f < self.lo) or np.any(self.theta_f > self.hi):
             raise ValueError(f"initial θ_F = {self.theta_f.tolist()} lies outside its projection bounds "
                              f"[{self.lo.tolist()}, {self.hi.tolist()}] (intent.bounds in the gains file)")
+        self._reset_done = True
         self._f_prev: np.ndarray | None = None
         self._fd_prev = np.zeros(3)
         self._q_m_last: np.ndarray | None = None
@@ -70,7 +73,7 @@ class MotionIntentController:
 
     def update(self, t: float, meas: Measurements) -> IntentOutput:
         """One sample: integrate F_hm (trapezoid), compute x_m and q_m, then adapt θ̂_F."""
-        if self.theta_f is None:
+        if not self._reset_done:
             raise RuntimeError("MotionIntentController.update() before reset(x_e0)")
         f = np.asarray(meas.f_hm, dtype=float)
         f_d = self.gains.desired_force_scale * f
