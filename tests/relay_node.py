@@ -13,7 +13,17 @@ def main():
     rclpy.init()
     node = rclpy.create_node("fault_relay")
     pub = node.create_publisher(MotionIntent, dst, T.QOS)
-    node.create_subscription(MotionIntent, src, lambda m: T.stamp_ns(m.header) < drop_ns and pub.publish(m), T.QOS)
+    sub = node.create_subscription(MotionIntent, src, lambda m: T.stamp_ns(m.header) < drop_ns and pub.publish(m),
+                                   T.QOS)
+    said = False
+
+    def report():  # say once when both hops are matched, so a test can wait for it
+        nonlocal said
+        if not said and sub.get_publisher_count() >= 1 and pub.get_subscription_count() >= 1:
+            print("relay matched", flush=True)
+            said = True
+
+    node.create_timer(0.02, report)
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):

@@ -14,7 +14,9 @@ _ids = itertools.count()
 def ros_env(tmp_path: Path) -> dict:
     """Environment for one test: a domain id of its own (per process and test), loopback discovery."""
     env = os.environ.copy()
-    env["ROS_DOMAIN_ID"] = str(100 + (os.getpid() * 7 + next(_ids)) % 100)
+    # HYDROEXO_TEST_DOMAINS=first:count keeps two test runs on one machine apart (default 100:100)
+    first, count = (int(x) for x in os.environ.get("HYDROEXO_TEST_DOMAINS", "100:100").split(":"))
+    env["ROS_DOMAIN_ID"] = str(first + (os.getpid() * 7 + next(_ids)) % count)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["ROS_LOG_DIR"] = str(tmp_path / "ros_log")
     env["PYTHONUNBUFFERED"] = "1"

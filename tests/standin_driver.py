@@ -1,9 +1,11 @@
 """A hardware stand-in that is not the simulator: an 'ideal valve' machine of its own.
 
 each joint a valve-driven velocity with a lag, τ q̈ + q̇ = G·u, constant chamber pressures, no
-interaction force. It meets the driver contract of the README (topics, types, units,
-stamps, lockstep handshake): publish sample k, wait for the ValveCommand stamped like it, integrate, go on.
-Prints one JSON line with what happened, then exits.
+interaction force. It meets the driver contract (docs/hardware_contract.md: topics, types, units,
+stamps). Lockstep (default): publish sample k, wait for the ValveCommand stamped like it,
+integrate, go on. ``--realtime``: publish a sample every 1 ms of its own clock, stamped with that
+clock, and apply the newest command (zero-order hold). Prints one JSON line with what happened,
+then exits. Usage: standin_driver.py N [--realtime] [-v]
 """
 import json
 import sys
@@ -46,8 +48,12 @@ def main():
             return 1
     traj_err = []
     qd = np.zeros(3)
+    realtime = "--realtime" in sys.argv
+    u = np.zeros(3)
+    t0_ns = time.time_ns() if realtime else 0
+    next_tick = time.monotonic()
     for k in range(N):
-        ns = k * DT_NS
+        ns = t0_ns + k * DT_NS
         js = JointState(name=["hip", "knee", "ankle"])  # a driver may order joints its own way
         js.header.stamp = T.to_stamp(ns)
         js.position, js.velocity, js.effort = q[::-1].tolist(), qd[::-1].tolist(), [0.0] * 3
@@ -58,19 +64,31 @@ def main():
         wr.header.stamp, wr.header.frame_id = T.to_stamp(ns), T.WRENCH_FRAME
         for p, m in zip(pubs, (js, act, wr)):
             p.publish(m)
-        t_wait = time.monotonic()
-        while ns not in got:
-            rclpy.spin_once(node, timeout_sec=0.05)
-            if time.monotonic() - t_wait > 10:
-                print(json.dumps({"error": f"no command for sample {k}", "answered": len(got)}))
-                return 1
-        qd = qd + DT_NS * 1e-9 / TAU * (GAIN * got[ns] - qd)
+        if realtime:  # the machine goes on: hold the newest command one period
+            next_tick += DT_NS * 1e-9
+            while True:
+                left = next_tick - time.monotonic()
+                rclpy.spin_once(node, timeout_sec=max(0.0, min(left, 0.0005)))
+                if left <= 0:
+                    break
+            if got:
+                u = got[max(got)]
+        else:
+            t_wait = time.monotonic()
+            while ns not in got:
+                rclpy.spin_once(node, timeout_sec=0.05)
+                if time.monotonic() - t_wait > 10:
+                    print(json.dumps({"error": f"no command for sample {k}", "answered": len(got)}))
+                    return 1
+            u = got[ns]
+        qd = qd + DT_NS * 1e-9 / TAU * (GAIN * u - qd)
         q = q + DT_NS * 1e-9 * qd
-        x2d = np.array([-2.0, 0.5, 0.0]) + 0.2 * np.sin(np.pi / 2 * (ns * 1e-9) - np.pi / 2)
+        x2d = np.array([-2.0, 0.5, 0.0]) + 0.2 * np.sin(np.pi / 2 * (k * DT_NS * 1e-9) - np.pi / 2)
         traj_err.append(np.abs(q - x2d).max())
         if "-v" in sys.argv and k % 50 == 0:
-            print(k, np.round(q - x2d, 4), np.round(got[ns], 3), file=sys.stderr)
-    print(json.dumps({"samples": N, "answered": len(got), "stamps_match": sorted(got) == [k * DT_NS for k in range(N)],
+            print(k, np.round(q - x2d, 4), np.round(u, 3), file=sys.stderr)
+    print(json.dumps({"samples": N, "answered": len(got),
+                      "stamps_match": sorted(got) == [t0_ns + k * DT_NS for k in range(N)],
                       "max_error_rad": float(max(traj_err)), "final_error_rad": float(traj_err[-1])}), flush=True)
     node.destroy_node()
     rclpy.shutdown()

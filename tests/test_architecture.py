@@ -16,7 +16,7 @@ RANKS = {
     "hydroexo_sim.config": 0, "hydroexo_sim.interfaces": 0,
     "hydroexo_sim.model": 1, "hydroexo_sim.signals": 1,
     "hydroexo_sim.plant": 2,
-    "hydroexo_control.controllers": 10, "hydroexo_control.validation": 10,
+    "hydroexo_control.controllers": 10, "hydroexo_control.validation": 10, "hydroexo_control.exit_codes": 10,
     "hydroexo_control.runs": 11, "hydroexo_control.recording": 11, "hydroexo_control.realtime": 11,
     "hydroexo_control.ros": 12,
     "hydroexo_control.monitor": 13,  # the monitor node's concerns (samples, status, summary)

@@ -16,6 +16,7 @@ import pytest
 import yaml
 
 from hydroexo_control.echo import format_message
+from ros_helpers import ros_env
 
 pytestmark = pytest.mark.ros  # starts ROS 2 processes (make test-fast leaves these out)
 
@@ -65,10 +66,7 @@ def expected_fields(k: int) -> dict:
 
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
-    e = dict(os.environ)
-    e.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(150 + os.getpid() % 50),
-             ROS_LOG_DIR=str(tmp_path_factory.mktemp("ros_log")), PYTHONUNBUFFERED="1")
-    return e
+    return ros_env(tmp_path_factory.mktemp("echo"))
 
 
 def _stop(proc: subprocess.Popen) -> None:

@@ -34,6 +34,7 @@ from hydroexo_control.recording import (
     needs_recovery,
     recover,
 )
+from ros_helpers import ros_env
 
 TOPICS = {
     "/hydroexo/joint_states": "sensor_msgs/msg/JointState",
@@ -138,12 +139,6 @@ def assert_same_message(ref, other, where=""):
             np.testing.assert_array_equal(np.asarray(list(a) if hasattr(a, "__len__") else a),
                                           np.asarray(list(b) if hasattr(b, "__len__") else b), err_msg=here)
 
-
-def ros_env(tmp_path: Path) -> dict:
-    env = dict(os.environ)
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(150 + os.getpid() % 50),
-               ROS_LOG_DIR=str(tmp_path / "ros_log"), PYTHONUNBUFFERED="1")
-    return env
 
 
 N_ROUNDTRIP = 300  # samples per topic (8 topics: 2400 messages)

@@ -164,7 +164,7 @@ def test_controller_nodes_run_unchanged_against_a_standin_driver(tmp_path):
     env = ros_env(tmp_path)
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
-        "scenario": "set1", "high_level": "none", "low_level": "c1", "mode": "lockstep"}}}))
+        "scenario": "set1", "high_level": "none", "low_level": "c1", "mode": "lockstep", "autostart": True}}}))
     with Procs() as procs:
         nodes = [procs.start(["-m", mod, "--ros-args", "--params-file", str(params)], env)
                  for mod in ("hydroexo_control.nodes.intent_node", "hydroexo_control.nodes.motion_node")]
@@ -178,6 +178,70 @@ def test_controller_nodes_run_unchanged_against_a_standin_driver(tmp_path):
     assert result.get("answered") == 600 and result["stamps_match"], result
     assert result["max_error_rad"] < 0.01, result  # C1 drives the stand-in along x_2d
     assert codes == [0, 0], outs
+
+
+
+def _external(tmp_path, driver_args, *bringup_args, timeout=120):
+    """bringup --plant external with the stand-in driver (tests/standin_driver.py) as its own
+    process, started once the launcher waits for it. Returns (launcher result, its text, summary,
+    the driver's JSON line or None)."""
+    out = tmp_path / "run"
+    env = ros_env(tmp_path)
+    with Procs() as procs:
+        p = procs.start(["-m", "hydroexo_control.bringup", "--plant", "external", "--out", str(out),
+                         "--scenario", "set1", "--low-level", "c1", *bringup_args], env)
+        watch = LineWatcher(p)
+        driver = None
+        if driver_args is not None:
+            watch.wait_for("waiting up to")  # the launcher says what it waits for
+            driver = procs.start([str(ROOT / "tests" / "standin_driver.py"), *driver_args], env)
+        p.wait(timeout=timeout)
+        text = watch.text
+        result = None
+        if driver is not None:
+            try:
+                line = driver.communicate(timeout=30)[0].strip().splitlines()
+                result = json.loads(line[-1]) if line else None
+            except (subprocess.TimeoutExpired, json.JSONDecodeError):
+                result = None
+    summary = json.loads((out / "summary.json").read_text()) if (out / "summary.json").is_file() else None
+    return p.returncode, text, summary, result
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_bringup_runs_the_controllers_against_an_external_driver(tmp_path, mode):
+    """--plant external: the launcher starts intent, motion and monitor, waits for a driver meeting
+    the hardware contract, runs for --duration of the driver's samples, writes the summary and bag."""
+    args = ["800"] + (["--realtime"] if mode == "realtime" else [])
+    code, text, summary, _ = _external(tmp_path, args, "--mode", mode, "--duration", "0.5")
+    assert code == 0, text
+    assert "driver found" in text and "hydroexo_plant" not in summary["processes"].get("hydroexo_all", {})
+    assert summary["plant"] == "external" and summary["ended_by"].startswith("duration reached")
+    run = summary["runs"][0]
+    assert run["label"] == "C1" and run["stable"] is True
+    counts = summary["bag"]["counts"]
+    if mode == "lockstep":
+        assert summary["samples"] == 501  # 0.5 s at 1 kHz, every sample answered
+        assert max(run["track_rms"]) < 0.01  # C1 drives the stand-in along x_2d
+        assert counts["/hydroexo/joint_states"] >= 501 and counts["/hydroexo/valve_command"] >= 500
+    else:  # on the driver's clock: how many samples get their answer in time depends on the machine's load
+        assert 0 < summary["samples"] <= 501 and counts["/hydroexo/valve_command"] > 0
+    assert summary["exit_code"] == {"code": 0, "name": "OK"}
+
+
+def test_a_driver_that_never_comes_is_named(tmp_path):
+    code, text, summary, _ = _external(tmp_path, None, "--driver-timeout", "2")
+    assert code == 4, text  # ExitCode.START_TIMEOUT
+    assert "no driver after 2 s" in text and "/hydroexo/joint_states" in text and "/hydroexo/wrench" in text
+    assert "Traceback" not in text
+    assert summary["exit_code"]["name"] == "START_TIMEOUT"
+
+
+def test_a_driver_that_stops_publishing_ends_the_run_with_its_own_code(tmp_path):
+    code, text, summary, _ = _external(tmp_path, ["400"], "--duration", "5")
+    assert code == 7, text  # ExitCode.DRIVER_LOST
+    assert summary["ended_by"].startswith("the driver stopped publishing")
+    assert summary["samples"] == 400 and summary["runs"][0]["duration_s"] == pytest.approx(0.399)
 
 
 def test_the_bag_holds_every_topic_with_one_message_per_sample(tmp_path):

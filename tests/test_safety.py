@@ -90,15 +90,14 @@ class Harness:
 
 
 @contextlib.contextmanager
-def _motion_node_and_harness(tmp_path, motion_params=None):
+def _motion_node_and_harness(tmp_path, motion_params=None, autostart=True):
     """A motion node (Set1, C2, lockstep) and a Harness connected to it. Yields a namespace with
     ``h`` (the harness) and, once the block is left and the node stopped by SIGINT, ``motion``
     (its process) and ``out`` (its output)."""
     env = ros_env(tmp_path)
     params = tmp_path / "p.yaml"
-    data = {"/**": {"ros__parameters": {"scenario": "set1", "high_level": "none", "low_level": "c2"}}}
-    if motion_params:
-        data["hydroexo_motion"] = {"ros__parameters": motion_params}
+    data = {"/**": {"ros__parameters": {"scenario": "set1", "high_level": "none", "low_level": "c2"}},
+            "hydroexo_motion": {"ros__parameters": {"autostart": autostart} | (motion_params or {})}}
     params.write_text(yaml.safe_dump(data))
     run = SimpleNamespace()
     with Procs() as procs:
@@ -106,7 +105,8 @@ def _motion_node_and_harness(tmp_path, motion_params=None):
                                   str(params)], env)
         run.h = Harness(env)
         try:
-            run.h.spin_until(run.h.matched)
+            if autostart:
+                run.h.spin_until(run.h.matched)
             yield run
         finally:
             run.h.close()
@@ -181,20 +181,22 @@ def test_stale_intent_makes_the_motion_node_command_zero_flow(tmp_path):
     params.write_text(yaml.safe_dump({
         "/**": {"ros__parameters": {"scenario": "set3", "duration_s": 0.6}},
         "hydroexo_plant": {"ros__parameters": {"min_subscribers": 3}},
-        "hydroexo_motion": {"ros__parameters": {"lockstep_intent_timeout_s": 0.2}}}))
+        "hydroexo_intent": {"ros__parameters": {"autostart": True}},
+        # 2 s: only a stall of the intent path longer than that before 0.3 s would read as stale
+        "hydroexo_motion": {"ros__parameters": {"lockstep_intent_timeout_s": 2.0, "autostart": True}}}))
     with Procs() as procs:
         args = ["--ros-args", "--params-file", str(params)]
         h = Harness(env)
         try:
             procs.start(["-m", "hydroexo_control.nodes.intent_node", *args, "-r",
                          "/hydroexo/motion_intent:=/relay/motion_intent"], env)
-            procs.start([str(ROOT / "tests" / "relay_node.py"), "/relay/motion_intent", "/hydroexo/motion_intent",
-                         "300000000"], env)
+            relay = LineWatcher(procs.start([str(ROOT / "tests" / "relay_node.py"), "/relay/motion_intent",
+                                             "/hydroexo/motion_intent", "300000000"], env))
             motion = procs.start(["-m", "hydroexo_control.nodes.motion_node", *args], env)
             # the harness must hear the motion node before the (fast) run starts: its reader has
-            # matched the motion node's writer, and the relay forwards the intent
-            h.spin_until(lambda: h.sub_cmd.get_publisher_count() >= 1
-                         and h.node.count_publishers(T.MOTION_INTENT) >= 1, 60)
+            # matched the motion node's writer, and the relay has matched the intent and the motion node
+            h.spin_until(lambda: h.sub_cmd.get_publisher_count() >= 1, 60)
+            relay.wait_for("relay matched")
             plant = procs.start(["-m", "hydroexo_control.nodes.plant_node", *args], env)
             h.spin_until(lambda: plant.poll() is not None, 120)  # collect while it runs
             h.spin_until(lambda: any(s.name == "hydroexo_motion" and "stale" in s.message for s in h.diag), 10)

@@ -1,11 +1,14 @@
 """python -m hydroexo_control.bringup — start the hydroexo ROS 2 graph, run it, stop it cleanly.
 
-Starts the plant, intent, motion and monitor nodes — in one process, or in several (``--layout``) —
-with one generated ``ros__parameters`` file (saved with the results), waits until every node is
-up, runs for the duration, and stops everything. Results go to ``--out`` (default ``results/bringup/<time>-<run>``):
-``summary.json`` (the experiment runner's metrics plus timing and process statistics), the bag
-(``bag/``, MCAP), ``params.yaml`` and one log per process. Ctrl-C or SIGTERM stops the graph cleanly
-and still writes the summary for the time run. Exit code 0 on success, non-zero on any failure.
+Starts the plant (``--plant sim``, the default) or waits for a hardware driver (``--plant
+external``, docs/hardware_contract.md), and the intent, motion and monitor nodes — in one process,
+or in several (``--layout``) — with one generated ``ros__parameters`` file (saved with the
+results). It waits until every node is up, configures and activates the managed controller nodes
+through their lifecycle services, runs for the duration, and stops everything. Results go to
+``--out`` (default ``results/bringup/<time>-<run>``): ``summary.json`` (the experiment runner's
+metrics plus timing and process statistics), the bag (``bag/``, MCAP), ``params.yaml`` and one
+log per process. Ctrl-C or SIGTERM stops the graph cleanly and still writes the summary for the
+time run. The exit code says what happened (:class:`hydroexo_control.exit_codes.ExitCode`).
 """
 from __future__ import annotations
 
@@ -25,6 +28,7 @@ import yaml
 
 from hydroexo_sim.config import ConfigError, config_path, load_yaml
 
+from .exit_codes import ExitCode
 from .nodes.compose import COMPONENTS, LOOP
 from .realtime import RT_PRIORITY_ENV, CpuWakeupLatency
 
@@ -56,6 +60,26 @@ LAYOUTS = {
     "single": {"hydroexo_all": _process("monitor", "intent", "motion", "plant")},
 }
 DEFAULT_LAYOUT = "single"
+#: the managed (lifecycle) controller nodes, configured and activated in this order
+MANAGED_NODES = ("hydroexo_intent", "hydroexo_motion")
+#: what a driver must publish (docs/hardware_contract.md)
+DRIVER_TOPICS = ("/hydroexo/joint_states", "/hydroexo/actuator_state", "/hydroexo/wrench")
+
+
+def layout_for(layout: str, plant: str) -> dict:
+    """The processes of ``layout``, without the plant node when the plant is an external driver."""
+    if plant == "sim":
+        return LAYOUTS[layout]
+    out = {}
+    for name, (command, nodes) in LAYOUTS[layout].items():
+        if nodes == ["hydroexo_plant"]:
+            continue
+        if "hydroexo_plant" in nodes:
+            comps = [c for c in command[1:] if c != "plant"]
+            command, nodes = _process(*comps)
+            name = "hydroexo_controllers_monitor" if name == "hydroexo_all" else name
+        out[name] = (command, nodes)
+    return out
 #: the nodes on the control loop's path (what --rt-priority raises)
 _LOOP_NODES = {COMPONENTS[c][2] for c in LOOP}
 
@@ -85,6 +109,11 @@ def _parse(argv):
                     help="processes: all nodes in one (single), plant | intent+motion | monitor (composed), "
                          f"one per node (separate); default {DEFAULT_LAYOUT}")
     ap.add_argument("--quiet", action="store_true", help="no live status line")
+    ap.add_argument("--plant", choices=("sim", "external"), default="sim",
+                    help="sim: start the simulator (default); external: start the controllers and the monitor and "
+                         "wait for a hardware driver that meets docs/hardware_contract.md")
+    ap.add_argument("--driver-timeout", type=float, default=30.0, metavar="S",
+                    help="--plant external: how long to wait for the driver's topics at start [s] (default 30)")
     rt = ap.add_argument_group("real-time settings (Linux; need root or CAP_SYS_NICE; see README, Performance)")
     rt.add_argument("--rt-priority", type=int, metavar="P",
                     help="SCHED_FIFO priority (1-99) of the executor thread of every process hosting the "
@@ -103,12 +132,14 @@ def _params_file(args, out: Path) -> Path:
     common = data.setdefault("/**", {}).setdefault("ros__parameters", {})
     if args.scenario:
         common["scenario"] = args.scenario
-        if args.high_level is None and args.low_level is None:
-            # a scenario alone: take its first run's controllers
-            from .runs.scenario import load_scenario
+        # what the command line does not choose comes from the scenario's first run
+        from .runs.scenario import load_scenario
 
-            first = load_scenario(args.scenario).runs[0]
-            common["high_level"], common["low_level"] = first.high_level or "none", first.low_level
+        first = load_scenario(args.scenario).runs[0]
+        if args.high_level is None:
+            common["high_level"] = first.high_level or "none"
+        if args.low_level is None:
+            common["low_level"] = first.low_level
     duration = args.duration
     for key, value in (("high_level", args.high_level), ("low_level", args.low_level), ("mode", args.mode),
                        ("duration_s", duration)):
@@ -125,6 +156,7 @@ def _params_file(args, out: Path) -> Path:
     mon["record_dir"] = "" if args.no_record else str(args.record or out / "bag")
     if args.quiet:
         mon["status_period_s"] = 0.0
+    mon["plant"] = args.plant
     path = out / "params.yaml"
     path.write_text(f"# generated by hydroexo_control.bringup from {base_path}\n" + yaml.safe_dump(data, sort_keys=False))
     return path
@@ -183,46 +215,56 @@ class Child:
 
 class Graph:
     def __init__(self, params: Path, out: Path, env: dict, echo_monitor: bool, layout: str = DEFAULT_LAYOUT,
-                 rt_priority: int | None = None):
+                 rt_priority: int | None = None, plant: str = "sim"):
         self.children: dict[str, Child] = {}
         log_dir = out / "logs"
         log_dir.mkdir(parents=True, exist_ok=True)
-        for name, (command, nodes) in LAYOUTS[layout].items():
+        for name, (command, nodes) in layout_for(layout, plant).items():
             child_env = env
             if rt_priority and set(nodes) & _LOOP_NODES:
                 child_env = env | {RT_PRIORITY_ENV: str(rt_priority)}
             self.children[name] = Child(name, command, nodes, params, child_env, log_dir,
                                         echo=("hydroexo_monitor" in nodes and echo_monitor))
 
-    def process_of(self, node: str) -> Child:
-        return next(c for c in self.children.values() if node in c.nodes)
+    def process_of(self, node: str) -> Child | None:
+        return next((c for c in self.children.values() if node in c.nodes), None)
 
-    def wait_up(self, timeout: float, env: dict) -> None:
+    def check_alive(self, during: str) -> None:
+        for c in self.children.values():
+            if c.poll() is not None and c.returncode not in (0, ExitCode.PLANT_FAULT):  # a plant fault is a result
+                raise GraphError(f"{_what(c)} exited during {during} (code {c.returncode}); "
+                                 f"log {c.log_path}:\n{c.tail()}")
+
+    def wait_up(self, timeout: float, sup: Supervisor) -> None:
         """Until every node is visible in the ROS graph; a process that exits first is an error."""
-        import rclpy
+        t0 = time.monotonic()
+        while True:
+            self.check_alive("start-up")
+            names = set(sup.node.get_node_names())
+            missing = [n for c in self.children.values() if c.returncode is None for n in c.nodes if n not in names]
+            if not missing:
+                return
+            if time.monotonic() - t0 > timeout:
+                c = self.process_of(missing[0])
+                raise GraphError(f"node(s) {', '.join(missing)} not up after {timeout:g} s; see {c.log_path if c else ''}")
+            sup.spin(0.1)
 
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx, args=["--ros-args", "--log-level", "warn"], domain_id=int(env["ROS_DOMAIN_ID"]))
-        node = rclpy.create_node("hydroexo_bringup", context=ctx, start_parameter_services=False)
-        try:
-            t0 = time.monotonic()
-            while True:
-                for c in self.children.values():
-                    if c.poll() is not None and c.returncode not in (0, 4):  # 4: plant fault (a result)
-                        raise GraphError(f"{_what(c)} exited during start-up (code {c.returncode}); "
-                                         f"log {c.log_path}:\n{c.tail()}")
-                names = set(node.get_node_names())
-                missing = [n for c in self.children.values() if c.returncode is None for n in c.nodes
-                           if n not in names]
-                if not missing:
-                    return
-                if time.monotonic() - t0 > timeout:
-                    raise GraphError(f"node(s) {', '.join(missing)} not up after {timeout:g} s; "
-                                     f"see {self.process_of(missing[0]).log_path}")
-                time.sleep(0.1)
-        finally:
-            node.destroy_node()
-            rclpy.shutdown(context=ctx)
+    def activate(self, sup: Supervisor) -> None:
+        """Configure, then activate, every managed controller node through its lifecycle services."""
+        from .ros.lifecycle import change_state
+
+        for transition in ("configure", "activate"):
+            for name in MANAGED_NODES:
+                self.check_alive(f"{transition} of {name}")
+                try:
+                    ok = change_state(sup.node, name, transition, sup.spin, timeout=20.0)
+                except TimeoutError as exc:
+                    raise GraphError(f"node {name}: {exc}") from None
+                if not ok:
+                    c = self.process_of(name)
+                    why = next((line for line in reversed(c.tail(40).splitlines()) if "refused" in line), "") if c else ""
+                    raise TransitionError(f"node {name} refused to {transition}" + (f": {why}" if why else "")
+                                          + (f"; log {c.log_path}" if c else ""))
 
     def stop(self, grace: float = 10.0) -> None:
         """SIGINT to every running node, SIGKILL after ``grace`` seconds; reap all."""
@@ -234,6 +276,37 @@ class Graph:
                 for c in self.children.values():
                     c.signal(signal.SIGKILL)
             time.sleep(0.05)
+
+
+class TransitionError(GraphError):
+    pass
+
+
+class Supervisor:
+    """The launcher's own ROS node (no topics): reads the graph and calls the lifecycle services."""
+
+    def __init__(self, env: dict):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._rclpy = rclpy
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, args=["--ros-args", "--log-level", "warn"], domain_id=int(env["ROS_DOMAIN_ID"]))
+        self.node = rclpy.create_node("hydroexo_bringup", context=self.ctx, start_parameter_services=False)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+
+    def spin(self, timeout_s: float) -> None:
+        self.executor.spin_once(timeout_sec=timeout_s)
+
+    def missing_driver_topics(self) -> list[str]:
+        return [t for t in DRIVER_TOPICS if self.node.count_publishers(t) < 1]
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.ctx)
+
 
 
 def _merge_summary(out: Path, graph: Graph, extra: dict) -> dict | None:
@@ -265,7 +338,7 @@ def main(argv=None) -> int:
         wakeup = CpuWakeupLatency(args.cpu_wakeup_latency_us) if args.cpu_wakeup_latency_us is not None else None
     except (ConfigError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return int(ExitCode.CONFIG)
     try:
         return _run(args, out, params)
     finally:
@@ -287,47 +360,61 @@ def _run(args, out: Path, params: Path) -> int:
         stop_requested.append(signum)
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    graph = Graph(params, out, env, echo_monitor=not args.quiet, layout=args.layout, rt_priority=args.rt_priority)
-    code, extra = 0, {"realtime_settings": {"rt_priority": args.rt_priority,
-                                            "cpu_wakeup_latency_us": args.cpu_wakeup_latency_us}}
+    graph = Graph(params, out, env, echo_monitor=not args.quiet, layout=args.layout, rt_priority=args.rt_priority,
+                  plant=args.plant)
+    code, extra = ExitCode.OK, {"plant": args.plant,
+                                "realtime_settings": {"rt_priority": args.rt_priority,
+                                                      "cpu_wakeup_latency_us": args.cpu_wakeup_latency_us}}
+    sup = None
     try:
-        graph.wait_up(args.startup_timeout, env)
+        sup = Supervisor(env)
+        graph.wait_up(args.startup_timeout, sup)
+        graph.activate(sup)
+        n_nodes = sum(len(c.nodes) for c in graph.children.values())
+        print(f"[bringup] all {n_nodes} nodes up ({len(graph.children)} processes, layout {args.layout}); "
+              f"{', '.join(MANAGED_NODES)} active", flush=True)
+        if args.plant == "external":
+            _wait_for_driver(sup, graph, args.driver_timeout, stop_requested)
         t_start = time.monotonic()
-        print(f"[bringup] all {len(NODES)} nodes up ({len(graph.children)} processes, layout {args.layout})",
-              flush=True)
         plant, monitor = graph.process_of("hydroexo_plant"), graph.process_of("hydroexo_monitor")
+        ender = plant if plant is not None else monitor  # sim: the plant ends the run; external: the monitor
         while True:
             if stop_requested:
                 extra["stopped_by"] = signal.Signals(stop_requested[0]).name
-                code = 130
+                code = ExitCode.INTERRUPTED
                 break
-            died = [c for c in graph.children.values() if c.poll() is not None and c is not plant
+            died = [c for c in graph.children.values() if c.poll() is not None and c is not ender
                     and c is not monitor and c.returncode != 0]
-            if monitor is not plant and monitor.poll() is not None and monitor.returncode != 0:
+            if monitor is not ender and monitor.poll() is not None and monitor.returncode != 0:
                 died.append(monitor)
             if died:
                 c = died[0]
                 extra["died"] = {"process": c.name, "nodes": c.nodes, "exit_code": c.returncode,
                                  "noticed_after_start_s": round(c.ended_at - t_start, 3)}
                 print(f"[bringup] {_what(c)} died (exit code {c.returncode}); stopping the graph", file=sys.stderr)
-                code = 1
+                code = ExitCode.FAILED
                 break
-            if plant.poll() is not None:
+            if ender.poll() is not None:
                 # the run is over (or the plant failed); give the monitor time to write the summary
                 t0 = time.monotonic()
                 while monitor.poll() is None and time.monotonic() - t0 < 10.0 and not stop_requested:
                     time.sleep(0.05)
-                if plant.returncode not in (0, 4):  # 4: a plant fault, reported in the summary
-                    extra["died"] = {"process": plant.name, "nodes": plant.nodes, "exit_code": plant.returncode}
-                    code = 1
-                elif plant.returncode == 4:
-                    code = 3
+                code = _ended(ender, extra)
                 break
             time.sleep(0.05)
+    except TransitionError as exc:
+        print(f"[bringup] error: {exc}", file=sys.stderr)
+        code = ExitCode.TRANSITION_FAILED
+    except DriverMissing as exc:
+        print(f"[bringup] error: {exc}", file=sys.stderr)
+        extra["driver_missing"] = str(exc)
+        code = ExitCode.START_TIMEOUT
     except GraphError as exc:
         print(f"[bringup] error: {exc}", file=sys.stderr)
-        code = 1
+        code = ExitCode.FAILED
     finally:
+        if sup is not None:
+            sup.close()
         graph.stop()
         for s, h in old.items():
             signal.signal(s, h)
@@ -336,14 +423,48 @@ def _run(args, out: Path, params: Path) -> int:
         extra["bag"] = _finish_bag(bag_dir)
         if "died" in extra and extra["bag"].get("last_sample_s") is not None:
             extra["died"]["last_recorded_sample_s"] = extra["bag"]["last_sample_s"]
+    extra["exit_code"] = {"code": int(code), "name": ExitCode(code).name}
     summary = _merge_summary(out, graph, extra)
     runs = (summary or {}).get("runs") or []
     if runs and runs[0].get("label"):
         r = runs[0]
         print(f"[bringup] {r['label']}: stable={r.get('stable')} -> {out / 'summary.json'}", flush=True)
-    if code == 3:
-        print("[bringup] the plant reported a fault (see summary.json)", file=sys.stderr)
-    return code
+    if code != ExitCode.OK:
+        print(f"[bringup] exit code {int(code)} ({ExitCode(code).name})"
+              + (f": {summary.get('ended_by')}" if summary and summary.get("ended_by") else ""), file=sys.stderr)
+    return int(code)
+
+
+class DriverMissing(GraphError):
+    pass
+
+
+def _wait_for_driver(sup: Supervisor, graph: Graph, timeout: float, stop_requested: list) -> None:
+    """Until a driver publishes every topic of the hardware contract; names what is missing."""
+    print(f"[bringup] waiting up to {timeout:g} s for a driver publishing {', '.join(DRIVER_TOPICS)} "
+          "(docs/hardware_contract.md)", flush=True)
+    t0 = time.monotonic()
+    while not stop_requested:
+        graph.check_alive("the wait for the driver")
+        missing = sup.missing_driver_topics()
+        if not missing:
+            print(f"[bringup] driver found after {time.monotonic() - t0:.1f} s", flush=True)
+            return
+        if time.monotonic() - t0 > timeout:
+            raise DriverMissing(f"no driver after {timeout:g} s: nothing publishes {', '.join(missing)} "
+                                "(docs/hardware_contract.md lists what a driver must publish)")
+        sup.spin(0.1)
+
+
+def _ended(ender: Child, extra: dict) -> ExitCode:
+    """The run's exit code once the node that ends it (plant or monitor) has exited."""
+    rc = ender.returncode
+    known = {int(c) for c in (ExitCode.OK, ExitCode.PLANT_FAULT, ExitCode.COMMAND_TIMEOUT, ExitCode.START_TIMEOUT,
+                              ExitCode.DRIVER_LOST)}
+    if rc in known:
+        return ExitCode(rc)
+    extra["died"] = {"process": ender.name, "nodes": ender.nodes, "exit_code": rc}
+    return ExitCode.FAILED
 
 
 def _what(c: Child) -> str:

@@ -14,6 +14,7 @@ from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, Plan
 from sensor_msgs.msg import JointState
 
 from ..ros import topics as T
+from ..ros.conversions import joint_positions
 from ..ros.wire import Decoder
 from ..runs.record import series_from_samples
 from ..runs.scenario import RunSpec, Scenario
@@ -43,6 +44,7 @@ class SampleLog:
         self.samples: dict[int, dict[str, Any]] = {}
         self.saturation_count = 0
         self.rejected: dict[str, int] = {}  # messages that could not be decoded or were malformed, per topic
+        self.first_rejection: dict[str, str] = {}  # why the first of them was, per topic
 
     def add(self, topic: str, data: bytes) -> None:
         self.raw[topic].append(data)
@@ -53,33 +55,62 @@ class SampleLog:
         lockstep = self.mode == "lockstep"
         for topic, items in raw.items():
             for data in items:
-                msg = self.decoders[topic](data)
-                slot = self.samples.setdefault(T.stamp_ns(msg.header), {})
-                if topic == T.JOINT_STATES:
-                    slot["q"] = np.array(msg.position)
-                elif topic == T.ACTUATOR_STATE:
-                    slot["p1"], slot["p2"] = np.array(msg.p1), np.array(msg.p2)
-                elif topic == T.WRENCH:
-                    slot["f"] = np.array([msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z])
-                elif topic == T.VALVE_COMMAND:
-                    if "u" in slot and (lockstep or msg.safe_state):
-                        continue  # keep the answer the plant applied (see the class docstring)
-                    slot["u"] = np.array(msg.u)
-                elif topic == T.MOTION_INTENT:
-                    slot["x_m"], slot["theta_f"] = np.array(msg.x_m), np.array(msg.theta_f)
-                elif topic == T.CONTROLLER_STATE:
-                    if "q_ref" in slot and (lockstep or msg.fault):
-                        continue  # as for the command
-                    slot["q_ref"], slot["theta_q"], slot["theta_o"] = (
-                        np.array(msg.q_m_hat), np.array(msg.theta_q), np.array(msg.theta_q_observer))
-                    self.saturation_count = msg.saturation_count
-                elif topic == T.PLANT_TRUTH and not msg.fault:
-                    slot["x_h"], slot["x_e"] = np.array(msg.x_h), np.array(msg.x_e)
+                try:
+                    self._take(topic, data, lockstep)
+                except (ValueError, IndexError, TypeError) as exc:  # MeasurementError is a ValueError
+                    self.rejected[topic] = self.rejected.get(topic, 0) + 1
+                    self.first_rejection.setdefault(topic, f"{type(exc).__name__}: {exc}")
 
-    def series(self, scenario: Scenario, spec: RunSpec, with_truth: bool) -> dict[str, np.ndarray]:
+    def _take(self, topic: str, data: bytes, lockstep: bool) -> None:
+        """One message into its stamp's slot; raises on a message that does not decode or has the
+        wrong shape (it is then counted, and nothing of it is kept)."""
+        msg = self.decoders[topic](data)
+        value = self._values(topic, msg)
+        ns = T.stamp_ns(msg.header)
+        if value is None:
+            return
+        slot = self.samples.setdefault(ns, {})
+        if topic == T.VALVE_COMMAND and "u" in slot and (lockstep or msg.safe_state):
+            return  # keep the answer the plant applied (see the class docstring)
+        if topic == T.CONTROLLER_STATE:
+            if "q_ref" in slot and (lockstep or msg.fault):
+                return  # as for the command
+            self.saturation_count = msg.saturation_count
+        slot.update(value)
+
+    @staticmethod
+    def _values(topic: str, msg: Any) -> dict[str, np.ndarray] | None:
+        """The quantities a message contributes to its sample, checked for shape."""
+        def vec(x: Any, n: int = 3) -> np.ndarray:
+            a = np.asarray(x, dtype=float)
+            if a.shape != (n,):
+                raise ValueError(f"expected {n} numbers, got shape {a.shape}")
+            return a
+
+        if topic == T.JOINT_STATES:
+            return {"q": joint_positions(msg)}
+        if topic == T.ACTUATOR_STATE:
+            return {"p1": vec(msg.p1), "p2": vec(msg.p2)}
+        if topic == T.WRENCH:
+            return {"f": np.array([msg.wrench.force.x, msg.wrench.force.y, msg.wrench.torque.z], dtype=float)}
+        if topic == T.VALVE_COMMAND:
+            return {"u": vec(msg.u)}
+        if topic == T.MOTION_INTENT:
+            return {"x_m": vec(msg.x_m), "theta_f": vec(msg.theta_f, 6)}
+        if topic == T.CONTROLLER_STATE:
+            return {"q_ref": vec(msg.q_m_hat), "theta_q": vec(msg.theta_q, 17), "theta_o": vec(msg.theta_q_observer, 17)}
+        if topic == T.PLANT_TRUTH and not msg.fault:
+            return {"x_h": vec(msg.x_h), "x_e": vec(msg.x_e)}
+        return None
+
+    def series(self, scenario: Scenario, spec: RunSpec, with_truth: bool,
+               until_ns: int | None = None) -> dict[str, np.ndarray]:
         """The run's record (:mod:`hydroexo_control.runs.record`): the stamps that have every
-        quantity the run produces (no x_m, θ̂_F without a high level; no x_h, x_e without truth)."""
+        quantity the run produces (no x_m, θ̂_F without a high level; no x_h, x_e without truth),
+        up to ``until_ns`` if given (a driver goes on publishing after the run's end)."""
         self.ingest()
+        if until_ns is not None:
+            self.samples = {ns: s for ns, s in self.samples.items() if ns <= until_ns}
         keys = ("q", "p1", "p2", "f", "u", "q_ref", "theta_q", "theta_o", "x_h", "x_e")
         need = keys + (("x_m", "theta_f") if spec.high_level is not None else ())
         if not with_truth:  # a hardware driver publishes no ground truth

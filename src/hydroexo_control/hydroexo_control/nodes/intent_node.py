@@ -4,6 +4,9 @@ Subscribes to joint states and the wrench, and for every complete sample publish
 intent (x_m, q_m = invkine(x_m), the force integral, θ̂_F) stamped like the sample. For a scenario
 whose trajectory drives the low level (Set1, high_level none) it publishes q_m = x_2d(t) instead.
 
+A managed node (configure, activate, deactivate, cleanup; see :mod:`hydroexo_control.ros.lifecycle`):
+while deactivated it re-publishes the last good intent under each new stamp.
+
 Safety: an unusable sample (non-finite, wrong length, stamp going backwards, posture outside the
 workspace) is not integrated; the last good intent is held (re-published under the new stamp, so
 the motion node — which rejects the same sample itself — is never left waiting) and the fault is
@@ -11,12 +14,13 @@ logged once and reported on /hydroexo/diagnostics until ``~/clear_fault`` (std_s
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from hydroexo_msgs.msg import MotionIntent
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -26,8 +30,9 @@ from ..controllers.intent import IntentOutput
 from ..ros import topics as T
 from ..ros import wire
 from ..ros.conversions import intent_msg, measurements_from_msgs
-from ..ros.params import COMMON, read_node_parameters
-from ..ros.run_config import resolve_run
+from ..ros.lifecycle import MANAGED, ManagedNode
+from ..ros.params import COMMON, declare_node_parameters
+from ..ros.run_config import RunConfig, resolve_run
 from ..ros.runtime import run_node
 from ..ros.safety import FaultLatch, diagnostics
 from ..ros.sync import StampSynchronizer
@@ -36,32 +41,69 @@ from ..runs.rig import build_intent
 from ..validation import MeasurementError, validate_measurements
 
 
-class IntentNode(Node):
-    def __init__(self):
-        super().__init__("hydroexo_intent", automatically_declare_parameters_from_overrides=True)
-        self.p = read_node_parameters(self, COMMON)
+class IntentNode(ManagedNode):
+    """The high level, a managed node (:mod:`..ros.lifecycle`): configure builds the intent
+    controller, activate answers samples, deactivate holds the last good intent."""
+
+    def __init__(self) -> None:
+        super().__init__("hydroexo_intent")
+        self.p = declare_node_parameters(self, COMMON | MANAGED)
+        self.latch = FaultLatch(self.get_logger())
+        self.published = 0
+        self.create_service(Trigger, "~/clear_fault", self.on_clear)
+        self._subscribed = False
+        self._clear_run()
+        self.start_if_asked(self.p["autostart"])
+
+    def _clear_run(self) -> None:
+        self.run: RunConfig | None = None
+        self.intent = None
+        self.active = False
+        self.last_out: IntentOutput | None = None
+        self.last_ns: int | None = None
+        self.t_first: float | None = None  # stamp of the run's first good sample [s]
+        self._wire = None  # the intent's CDR bytes, refilled in place every sample (ros/wire.py)
+
+    # lifecycle -----------------------------------------------------------------------------------
+    def configure(self) -> str | None:
         self.run = resolve_run(self.p)
         self.intent = build_intent(self.run.spec, self.run.gains, self.run.nominal)
-        self.finished, self.exit_code = False, 0
-        self.active = False
         self.sync = StampSynchronizer((T.JOINT_STATES, T.WRENCH))  # the high level needs no pressures
         self.pub = self.create_publisher(MotionIntent, T.MOTION_INTENT, T.QOS_PUB)
         self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS_PUB)
-        self.latch = FaultLatch(self.get_logger())
-        self.last_out = None
-        self.last_ns = None
-        self.published = 0
-        self._wire = None  # the intent's CDR bytes, refilled in place every sample (ros/wire.py)
-        self.create_service(Trigger, "~/clear_fault", self.on_clear)
-        self.create_timer(0.5, self.publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        # as CDR bytes (ros/wire.py): no rclpy message objects on the loop's path
-        wire.subscribe(self, {T.JOINT_STATES: JointState, T.WRENCH: WrenchStamped}, self.on_message, T.QOS)
+        self.diag_timer = self.create_timer(0.5, self.publish_diagnostics,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        return None
 
-    def on_message(self, topic, msg):
+    def activate(self) -> str | None:
+        if not self._subscribed:  # as CDR bytes (ros/wire.py): no rclpy message objects on the loop's path
+            self._subs = wire.subscribe(self, {T.JOINT_STATES: JointState, T.WRENCH: WrenchStamped},
+                                        self.on_message, T.QOS)
+            self._subscribed = True
+        self.active = False  # start again from the measured state, as after a cleared fault
+        return None
+
+    def cleanup(self) -> str | None:
+        for sub in getattr(self, "_subs", []):
+            self.destroy_subscription(sub)
+        self._subscribed = False
+        self.destroy_timer(self.diag_timer)
+        self.destroy_publisher(self.pub)
+        self.destroy_publisher(self.pub_diag)
+        self._clear_run()
+        return None
+
+    # samples -------------------------------------------------------------------------------------
+    def on_message(self, topic: str, msg: Any) -> None:
+        if self.run is None:
+            return
         done = self.sync.add(topic, T.stamp_ns(msg.header), msg)
         if done is None:
             return
         ns, msgs = done
+        if not self.answering:  # deactivated: hold the last good intent, keep the state
+            self.hold(ns)
+            return
         model = self.run.nominal
         try:
             meas = measurements_from_msgs(msgs[T.JOINT_STATES], None, msgs[T.WRENCH])
@@ -72,8 +114,11 @@ class IntentNode(Node):
             self.hold(ns)
             return
         self.last_ns = ns
+        if self.t_first is None:
+            self.t_first = meas.t
         if self.intent is None:  # the scenario's trajectory is the motion intent (Set1)
-            q_m = self.run.scenario.trajectory(meas.t)
+            # from the run's first sample: realtime stamps are wall-clock times (as the record's t)
+            q_m = self.run.scenario.trajectory(meas.t - self.t_first)
             z = np.zeros(3)
             out = IntentOutput(meas.t, model.contact_pose(q_m), q_m, z, z, np.zeros(6), False)
         else:
@@ -89,33 +134,34 @@ class IntentNode(Node):
         self.last_out = out
         self.publish_intent(ns, out)
 
-    def hold(self, ns: int):
+    def hold(self, ns: int) -> None:
         """Re-publish the last good intent under stamp ``ns`` (nothing before the first good one)."""
         if self.last_out is not None:
             self.publish_intent(ns, self.last_out)
 
-    def publish_intent(self, ns: int, out):
+    def publish_intent(self, ns: int, out: IntentOutput) -> None:
         if self._wire is None:
             self._wire = WireMessage(intent_msg(ns, out))
         self.pub.publish(intent_msg(ns, out, self._wire).tobytes())
         self.published += 1
 
-    def on_clear(self, _request, response):
+    def on_clear(self, _request: Any, response: Any) -> Any:
         old = self.latch.clear()
         response.success, response.message = True, (f"cleared: {old}" if old else "no fault was latched")
         return response
 
-    def publish_diagnostics(self):
+    def publish_diagnostics(self) -> None:
         level = DiagnosticStatus.ERROR if self.latch.active else DiagnosticStatus.OK
         self.pub_diag.publish(diagnostics(self.get_clock().now().to_msg(), "hydroexo_intent", "controller", level,
-                                          self.latch.reason or "ok", {"intents": self.published,
-                                                                      "faults": self.latch.count}))
+                                          self.latch.reason or ("ok" if self.answering else self.state),
+                                          {"intents": self.published, "faults": self.latch.count,
+                                           "state": self.state}))
 
-    def close(self):
+    def close(self) -> None:
         self.get_logger().info(f"published {self.published} motion intents")
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return run_node(IntentNode, "hydroexo_intent", args)
 
 

@@ -26,10 +26,11 @@ from rclpy.serialization import deserialize_message
 from hydroexo_sim.config import Field
 
 from ..controllers import nominal_theta_q
+from ..exit_codes import ExitCode
 from ..monitor import SAMPLE_TYPES, SampleLog, StatusLine, build_summary, write_summary
 from ..ros import topics as T
 from ..ros.conversions import plant_report_from_msg
-from ..ros.params import COMMON, read_node_parameters
+from ..ros.params import COMMON, declare_node_parameters
 from ..ros.run_config import resolve_run
 from ..ros.runtime import hosted_nodes, run_node
 from ..runs.metrics import hydraulics_metrics, run_metrics
@@ -44,6 +45,11 @@ SCHEMA = COMMON | {
     "niceness": Field("int", "added to the process's nice value at start (0: unchanged), so that on a small "
                       "machine the control loop wins the CPU over recording; only applied when the "
                       "monitor has a process of its own", ge=0, le=19, default=10),
+    "plant": Field("str", "sim: the simulator ends the run; external: a hardware driver, and the monitor ends "
+                   "the run after duration_s of samples or when the driver stops publishing",
+                   choices=("sim", "external"), default="sim"),
+    "driver_timeout_s": Field("float", "external: the driver has stopped when no sample came for this long [s] "
+                              "(wall clock)", gt=0.0, le=60.0, default=1.0),
 }
 
 #: every topic the monitor reads
@@ -55,7 +61,7 @@ class MonitorNode(Node):
 
     def __init__(self) -> None:
         super().__init__("hydroexo_monitor", automatically_declare_parameters_from_overrides=True)
-        self.p = read_node_parameters(self, SCHEMA)
+        self.p = declare_node_parameters(self, SCHEMA)
         self.run = resolve_run(self.p)
         self.finished, self.exit_code = False, 0
         self.log = SampleLog(self.run.mode)
@@ -67,6 +73,9 @@ class MonitorNode(Node):
         self.fault = ""
         self.final_stamp: int | None = None
         self.final_seen_at = 0.0
+        self.ended_by = ""  # external plant: why the monitor ended the run
+        self.first_sample_at: float | None = None
+        self.last_sample_at: float | None = None
         self.plant_timing: dict[str, Any] = {}
         self.plant_events: dict[str, Any] | None = None  # the hydraulic events of the plant's newest report
         self.plant_flow_law = ""
@@ -129,6 +138,9 @@ class MonitorNode(Node):
                     self.node_faults.setdefault(st.name, st.message)  # a controller node's ERROR during the run
         else:
             if topic == T.WRENCH:
+                self.last_sample_at = time.monotonic()
+                if self.first_sample_at is None:
+                    self.first_sample_at = self.last_sample_at
                 w = self._wrench(data)
                 self.status.wrench(T.stamp_ns(w.header), w.wrench.force.x, w.wrench.force.y, w.wrench.torque.z)
             elif topic == T.CONTROLLER_STATE:
@@ -165,16 +177,39 @@ class MonitorNode(Node):
 
     def check_final(self) -> None:
         # lockstep: the motion node answers the last sample within milliseconds of the plant's report
+        if self.p["plant"] == "external" and self.final_stamp is None and not self.finished:
+            self.check_driver()
         if self.final_stamp is None or self.finished:
             return
         if self.fault or time.monotonic() - self.final_seen_at > 0.5:
             self.finalize(interrupted=False)
 
+    def check_driver(self) -> None:
+        """External plant: end the run once its samples cover duration_s, or the driver stopped."""
+        st = self.status
+        if st.first_ns is None or st.last_ns is None or self.last_sample_at is None:
+            return
+        now = time.monotonic()
+        end_ns = st.first_ns + round(self.run.scenario.duration * 1e9)
+        if st.last_ns >= end_ns:
+            self.ended_by = f"duration reached ({self.run.scenario.duration:g} s of samples)"
+            self.final_stamp, self.final_seen_at = end_ns, now  # the samples after it are not the run's
+            return
+        elif now - self.last_sample_at > self.p["driver_timeout_s"]:
+            self.ended_by = (f"the driver stopped publishing: no sample for {now - self.last_sample_at:.1f} s "
+                             f"after t = {(st.last_ns - st.first_ns) * 1e-9:.3f} s")
+            self.exit_code = int(ExitCode.DRIVER_LOST)
+            self.get_logger().error(self.ended_by)
+        else:
+            return
+        self.final_stamp, self.final_seen_at = st.last_ns, now
+
     def finalize(self, interrupted: bool) -> None:
         if self.finished:
             return
         self.finished = True
-        s = self.log.series(self.run.scenario, self.run.spec, with_truth=self.truth_seen)
+        until = self.final_stamp if self.p["plant"] == "external" else None
+        s = self.log.series(self.run.scenario, self.run.spec, with_truth=self.truth_seen, until_ns=until)
         theta_nom = nominal_theta_q(self.run.nominal) if self.run.spec.low_level in ("c2", "c3") else None
         hydraulics = None
         if self.plant_events is not None:
@@ -192,6 +227,11 @@ class MonitorNode(Node):
             self.recorder.close()
         summary = build_summary(self.run.scenario, self.run.mode, interrupted, metrics, self.plant_timing,
                                 int(s["t"].size), self.node_faults, time.monotonic() - self.t_wall0, bag)
+        summary["plant"] = self.p["plant"]
+        summary["rejected_messages"] = {topic: {"count": n, "first": self.log.first_rejection[topic]}
+                                        for topic, n in self.log.rejected.items()}
+        if self.ended_by:
+            summary["ended_by"] = self.ended_by
         if self.p["summary_path"]:
             write_summary(Path(self.p["summary_path"]), summary)
             print(f"[monitor] summary written to {self.p['summary_path']}", flush=True)

@@ -16,13 +16,13 @@ a complete, valid sample arrives again (counted as ``stale_recoveries``); after 
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
 from hydroexo_msgs.msg import ActuatorState, ControllerState, MotionIntent, ValveCommand
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -33,8 +33,9 @@ from ..controllers.cascade import MotionController
 from ..ros import topics as T
 from ..ros import wire
 from ..ros.conversions import controller_state_msg, measurements_from_msgs, q_m_from_intent, valve_command_msg
-from ..ros.params import COMMON, read_node_parameters
-from ..ros.run_config import resolve_run
+from ..ros.lifecycle import MANAGED, ManagedNode
+from ..ros.params import COMMON, declare_node_parameters
+from ..ros.run_config import RunConfig, resolve_run
 from ..ros.runtime import run_node
 from ..ros.safety import FaultLatch, diagnostics
 from ..ros.sync import StampSynchronizer
@@ -51,45 +52,83 @@ SCHEMA = COMMON | {
                                  "(wall clock)", ge=0.0, default=0.1),
 }
 _ZERO = np.zeros(3)
+_TOPICS = (T.JOINT_STATES, T.ACTUATOR_STATE, T.WRENCH, T.MOTION_INTENT)
 
 
-class MotionNode(Node):
-    def __init__(self):
-        super().__init__("hydroexo_motion", automatically_declare_parameters_from_overrides=True)
-        self.p = read_node_parameters(self, SCHEMA)
-        self.run = resolve_run(self.p)
-        self.motion = MotionController(self.run.spec.low_level, self.run.nominal, self.run.gains)
-        self.finished, self.exit_code = False, 0
-        self.active = False
+class MotionNode(ManagedNode):
+    """The motion stage, a managed node (:mod:`..ros.lifecycle`): configure builds the
+    differentiator and the low level, activate answers samples, deactivate answers every sample
+    with the safe command and keeps the controller's state; activate again starts it from the
+    measured state, as after a cleared fault."""
+
+    def __init__(self) -> None:
+        super().__init__("hydroexo_motion")
+        self.p = declare_node_parameters(self, SCHEMA | MANAGED, writable=("stale_reset_after_s",))
+        self.latch = FaultLatch(self.get_logger())
         self.activations = 0  # controller resets: the first activation, and one after each clear or long outage
         self.sequence = 0
         self.safe_commands = 0
         self.stale_recoveries = 0
         self.published = 0
+        self._subs: list[Any] = []
+        self.run: RunConfig | None = None
+        self.create_service(Trigger, "~/clear_fault", self.on_clear)
+        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.start_if_asked(self.p["autostart"])
+
+    # lifecycle -----------------------------------------------------------------------------------
+    def configure(self) -> str | None:
+        self.run = resolve_run(self.p)
+        self.motion = MotionController(self.run.spec.low_level, self.run.nominal, self.run.gains)
+        self.active = False
         self._cmd_wire = self._state_wire = None  # CDR bytes refilled in place every sample (ros/wire.py)
-        self.last_ns = None
-        self.last_safe_ns = None
-        self.last_js_at = None
-        self.stale_since = None  # wall time (monotonic) the data went stale
-        self.latch = FaultLatch(self.get_logger())
-        topics = (T.JOINT_STATES, T.ACTUATOR_STATE, T.WRENCH, T.MOTION_INTENT)
-        self.sync = StampSynchronizer(topics)
+        self.last_ns: int | None = None
+        self.last_safe_ns: int | None = None
+        self.last_js_at: float | None = None
+        self.stale_since: float | None = None  # wall time (monotonic) the data went stale
+        self.sync = StampSynchronizer(_TOPICS)
         self.pub_cmd = self.create_publisher(ValveCommand, T.VALVE_COMMAND, T.QOS_PUB)
         self.pub_state = self.create_publisher(ControllerState, T.CONTROLLER_STATE, T.QOS_PUB)
         self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS_PUB)
-        # as CDR bytes (ros/wire.py): no rclpy message objects on the loop's path
-        wire.subscribe(self, dict(zip(topics, (JointState, ActuatorState, WrenchStamped, MotionIntent))),
-                       self.on_message, T.QOS)
-        self.create_service(Trigger, "~/clear_fault", self.on_clear)
-        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.timeout = self.p["intent_timeout_s"] if self.run.mode == "realtime" else self.p["lockstep_intent_timeout_s"]
         self.waiting: dict[int, float] = {}   # measurement stamps still waiting for their intent
-        self.create_timer(min(self.timeout / 2, 0.1), self.watchdog, clock=self.wall)
-        self.create_timer(0.5, self.publish_diagnostics, clock=self.wall)
+        self._timers = [self.create_timer(min(self.timeout / 2, 0.1), self.watchdog, clock=self.wall),
+                       self.create_timer(0.5, self.publish_diagnostics, clock=self.wall)]
+        return None
+
+    def activate(self) -> str | None:
+        if not self._subs:  # as CDR bytes (ros/wire.py): no rclpy message objects on the loop's path
+            self._subs = wire.subscribe(self, dict(zip(_TOPICS, (JointState, ActuatorState, WrenchStamped,
+                                                                 MotionIntent))), self.on_message, T.QOS)
+        self.active = False  # reset on the next good sample, as after a cleared fault
+        self.sync = StampSynchronizer(_TOPICS)
+        self.waiting = {}
+        return None
+
+    def deactivate(self) -> str | None:
+        self.publish_diagnostics()
+        return None
+
+    def cleanup(self) -> str | None:
+        for sub in self._subs:
+            self.destroy_subscription(sub)
+        self._subs = []
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        for pub in (self.pub_cmd, self.pub_state, self.pub_diag):
+            self.destroy_publisher(pub)
+        self.run = None
+        return None
 
     # ------------------------------------------------------------------ samples
-    def on_message(self, topic, msg):
+    def on_message(self, topic: str, msg: Any) -> None:
+        if self.run is None:
+            return
         ns = T.stamp_ns(msg.header)
+        if not self.answering:  # deactivated: every new sample gets the safe command, the state is kept
+            if topic == T.JOINT_STATES and (self.last_safe_ns is None or ns > self.last_safe_ns):
+                self.safe(ns, "inactive: deactivated")
+            return
         if self.latch.active and self.latch.kind == "bad":  # answer every new sample at once, whatever arrives
             if topic == T.JOINT_STATES and (self.last_safe_ns is None or ns > self.last_safe_ns):
                 self.safe(ns)
@@ -145,16 +184,17 @@ class MotionNode(Node):
             self._state_wire = WireMessage(controller_state_msg(*state_args))
         self.pub_state.publish(controller_state_msg(*state_args, msg=self._state_wire).tobytes())
 
-    def safe(self, ns: int):
-        """Answer sample ``ns`` with zero valve flow, flagged safe_state."""
+    def safe(self, ns: int, why: str = "") -> None:
+        """Answer sample ``ns`` with zero valve flow, flagged safe_state: for a fault (``why``
+        empty: the latched reason), or because the node is deactivated (``why`` says so)."""
         self.sequence += 1
         self.safe_commands += 1
         self.last_safe_ns = ns
-        if self.latch.kind != "stale":  # a stale-data fault decides when the data are back
+        if self.latch.kind != "stale" and not why:  # a stale-data fault decides when the data are back
             self.active = False  # re-activate (reset) on the first good sample after a clear
         self.pub_cmd.publish(valve_command_msg(ns, _ZERO, [False] * 3, self.sequence, safe_state=True))
         self.published += 1
-        st = ControllerState(low_level=self.motion.kind, fault=True, fault_reason=self.latch.reason)
+        st = ControllerState(low_level=self.motion.kind, fault=not why, fault_reason=why or self.latch.reason)
         st.header.stamp = T.to_stamp(ns)
         nan = [float("nan")] * 3
         st.q_m_hat = st.qd_m_hat = st.tracking_error = st.observer_velocity = st.z3 = st.z4 = \
@@ -162,9 +202,11 @@ class MotionNode(Node):
         st.theta_q = st.theta_q_observer = [float("nan")] * 17
         self.pub_state.publish(st)
 
-    def watchdog(self):
+    def watchdog(self) -> None:
         """Measurements without a motion intent for too long: the intent is stale -> safe state.
         Realtime, no measurement for too long: the state is stale -> safe command under the last stamp."""
+        if not self.answering:
+            return
         now = time.monotonic()
         if (self.run.mode == "realtime" and self.active and self.last_js_at is not None
                 and now - self.last_js_at > self.timeout and not self.latch.active):
@@ -182,7 +224,7 @@ class MotionNode(Node):
         self.waiting = {s: t for s, t in self.waiting.items() if s > ns}
         self.safe(ns)
 
-    def on_clear(self, _request, response):
+    def on_clear(self, _request: Any, response: Any) -> Any:
         old = self.latch.clear()
         self.active = False  # a cleared fault, of either kind: the controller starts again
         self.sync = StampSynchronizer(self.sync.topics)  # start from fresh samples
@@ -192,19 +234,22 @@ class MotionNode(Node):
         self.publish_diagnostics()
         return response
 
-    def publish_diagnostics(self):
+    def publish_diagnostics(self) -> None:
+        if self.run is None:
+            return
         level = DiagnosticStatus.ERROR if self.latch.active else DiagnosticStatus.OK
         values = {"low_level": self.motion.kind, "commands": self.published, "safe_commands": self.safe_commands,
                   "faults": self.latch.count, "stale_recoveries": self.stale_recoveries,
-                  "activations": self.activations, "saturation_count": getattr(self.motion.low_level, "saturation_count", 0)}
+                  "activations": self.activations, "state": self.state,
+                  "saturation_count": getattr(self.motion.low_level, "saturation_count", 0)}
         self.pub_diag.publish(diagnostics(self.get_clock().now().to_msg(), "hydroexo_motion", "controller", level,
-                                          self.latch.reason or "ok", values))
+                                          self.latch.reason or ("ok" if self.answering else self.state), values))
 
-    def close(self):
+    def close(self) -> None:
         self.get_logger().info(f"published {self.published} valve commands ({self.safe_commands} safe)")
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     return run_node(MotionNode, "hydroexo_motion", args)
 
 

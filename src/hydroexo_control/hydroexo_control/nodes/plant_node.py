@@ -28,10 +28,11 @@ from hydroexo_sim import PlantFault
 from hydroexo_sim.config import Field
 from hydroexo_sim.interfaces import CHAMBER_NAMES
 
+from ..exit_codes import ExitCode
 from ..ros import topics as T
 from ..ros import wire
 from ..ros.conversions import measurement_msgs, plant_report_msg, plant_truth_msg, u_from_valve_command
-from ..ros.params import COMMON, read_node_parameters
+from ..ros.params import COMMON, declare_node_parameters
 from ..ros.run_config import resolve_run
 from ..ros.runtime import run_node
 from ..ros.safety import diagnostics
@@ -56,9 +57,9 @@ SCHEMA = COMMON | {
 class PlantNode(Node):
     ends_run = True  # the process hosting it may end when it is finished
 
-    def __init__(self):
+    def __init__(self) -> None:
         super().__init__("hydroexo_plant", automatically_declare_parameters_from_overrides=True)
-        self.p = read_node_parameters(self, SCHEMA)
+        self.p = declare_node_parameters(self, SCHEMA, writable=("stale_command_s", "command_timeout_s"))
         self.run = resolve_run(self.p)
         self.plant = build_plant(self.run.scenario, self.run.spec, self.run.gains, self.run.nominal)
         self.dt_ns = int(round(self.run.gains.dt * 1e9))
@@ -109,7 +110,7 @@ class PlantNode(Node):
             if time.monotonic() - self.t0_wall > self.p["start_timeout_s"]:
                 self.stop(f"graph not up after {self.p['start_timeout_s']:g} s (joint_states subscribers: "
                           f"{self.pub_js.get_subscription_count()}, valve_command publishers: "
-                          f"{self.count_publishers(T.VALVE_COMMAND)})", code=3)
+                          f"{self.count_publishers(T.VALVE_COMMAND)})", code=ExitCode.START_TIMEOUT)
             return
         if self.ready_since is None:
             self.ready_since = time.monotonic()
@@ -201,7 +202,7 @@ class PlantNode(Node):
             self.plant.step(u)
         except PlantFault as exc:
             self.get_logger().error(exc.details())
-            self.stop(str(exc), code=4)
+            self.stop(str(exc), code=ExitCode.PLANT_FAULT)
             return
         self.k += 1
         self.publish_sample()
@@ -230,10 +231,10 @@ class PlantNode(Node):
             return
         if time.monotonic() - self.waiting_since > self.p["command_timeout_s"]:
             self.stop(f"no valve command for the sample at t = {self.pending_ns * 1e-9:.3f} s "
-                      f"within {self.p['command_timeout_s']:g} s", code=5)
+                      f"within {self.p['command_timeout_s']:g} s", code=ExitCode.COMMAND_TIMEOUT)
 
     # ------------------------------------------------------------------ end
-    def stop(self, fault: str, code: int = 0):
+    def stop(self, fault: str, code: int = ExitCode.OK) -> None:
         if self.finished:
             return
         self.fault = fault
@@ -245,7 +246,7 @@ class PlantNode(Node):
             nan = np.full(3, np.nan)
             self.pub_truth.publish(plant_truth_msg(last, nan, nan, fault=fault, finished=True))
         self.publish_reports(final=True)
-        self.finished, self.exit_code = True, code
+        self.finished, self.exit_code = True, int(code)
 
     def timing(self, window: int | None = None) -> dict:
         """Run timing; realtime latency statistics over the last ``window`` commands (None: all)."""

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 
 __all__ = ["measurement_msgs", "measurements_from_msgs", "intent_msg", "q_m_from_intent", "valve_command_msg",
            "u_from_valve_command", "controller_state_msg", "plant_truth_msg",
-           "plant_report_msg", "plant_report_from_msg", "REPORT_EVENT_FIELDS"]
+           "plant_report_msg", "plant_report_from_msg", "REPORT_EVENT_FIELDS", "joint_order", "joint_positions"]
 
 
 def _arr(values: npt.ArrayLike, name: str, n: int = 3) -> np.ndarray:
@@ -53,6 +53,26 @@ def measurement_msgs(ns: int, meas: Measurements, torque: npt.ArrayLike, load_fo
     return js, act, wr
 
 
+def joint_order(js: Any) -> list[int]:
+    """Indices of ankle, knee, hip in a JointState: by name when names are given (a driver may
+    order its joints its own way), else the first three. A missing joint or a position count that
+    does not match the names is a :class:`MeasurementError`."""
+    order = [0, 1, 2]
+    if js.name:
+        try:
+            order = [list(js.name).index(n) for n in JOINT_NAMES]
+        except ValueError:
+            raise MeasurementError(f"joint_states names {list(js.name)} must contain {list(JOINT_NAMES)}") from None
+    if len(js.position) != len(js.name or order):
+        raise MeasurementError(f"joint_states has {len(js.position)} positions for {len(js.name or order)} joints")
+    return order
+
+
+def joint_positions(js: Any) -> np.ndarray:
+    """q (3,) [rad] of a JointState, ankle, knee, hip (:func:`joint_order`)."""
+    return _arr(np.asarray(js.position, float)[joint_order(js)], "joint_states.position")
+
+
 def measurements_from_msgs(js: JointState, act: ActuatorState | None, wr: WrenchStamped) -> Measurements:
     """The controllers' Measurements from the three measurement messages of one stamp.
 
@@ -61,13 +81,8 @@ def measurements_from_msgs(js: JointState, act: ActuatorState | None, wr: Wrench
     Joints are taken in the message's name order when names are given (a driver may order them
     differently); a wrong length or a missing joint is a :class:`MeasurementError`.
     """
-    order = [0, 1, 2]
-    if js.name:
-        try:
-            order = [list(js.name).index(n) for n in JOINT_NAMES]
-        except ValueError:
-            raise MeasurementError(f"joint_states names {list(js.name)} must contain {list(JOINT_NAMES)}") from None
-    if len(js.position) != len(js.name or order) or len(js.velocity) != len(js.position):
+    order = joint_order(js)
+    if len(js.velocity) != len(js.position):
         raise MeasurementError(f"joint_states has {len(js.position)} positions, {len(js.velocity)} velocities "
                                f"for {len(js.name or order)} joints")
     q = _arr(np.asarray(js.position, float)[order], "joint_states.position")

@@ -415,10 +415,11 @@ class WireMessage(_Fields):
         return bytes(self.buffer)
 
 
-def subscribe(node: Any, topics: dict[str, Any], on_message: Callable[[str, Any], object], qos: Any) -> None:
+def subscribe(node: Any, topics: dict[str, Any], on_message: Callable[[str, Any], object], qos: Any) -> list[Any]:
     """Subscribe ``node`` to every ``topic: msg_class`` of ``topics`` as CDR bytes; each message is
     decoded (a :class:`Decoder` per topic) and handed to ``on_message(topic, msg)``. A message that
-    does not decode is dropped and logged (at most once a second)."""
+    does not decode is dropped and logged (at most once a second). Returns the subscriptions."""
+    subs = []
     for topic, msg_class in topics.items():
         decoder = Decoder(msg_class)
 
@@ -431,4 +432,5 @@ def subscribe(node: Any, topics: dict[str, Any], on_message: Callable[[str, Any]
                 return
             on_message(topic, msg)
 
-        node.create_subscription(msg_class, topic, callback, qos, raw=True)
+        subs.append(node.create_subscription(msg_class, topic, callback, qos, raw=True))
+    return subs

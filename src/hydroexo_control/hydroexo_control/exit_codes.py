@@ -1,0 +1,21 @@
+"""The exit codes of every hydroexo command and node process, in one place (README lists them)."""
+from __future__ import annotations
+
+from enum import IntEnum
+
+__all__ = ["ExitCode"]
+
+
+class ExitCode(IntEnum):
+    """What a process's exit code says. The launcher's code is the run's: the first that applies."""
+
+    OK = 0                 #: the run went its full length; every node ended cleanly
+    FAILED = 1             #: a node or process died, or failed in a way not listed below
+    CONFIG = 2             #: bad configuration or arguments (file, key and rule are printed); nothing ran
+    PLANT_FAULT = 3        #: the plant (or driver) stopped on a non-physical state; the cause is in summary.json
+    START_TIMEOUT = 4      #: the graph, or the external driver, did not come up in time (what was missing is printed)
+    COMMAND_TIMEOUT = 5    #: lockstep: the plant waited in vain for the command answering its sample
+    CONTROLLER_FAULT = 6   #: a controller node latched a fault that was not cleared by the end of the run
+    DRIVER_LOST = 7        #: --plant external: the driver stopped publishing before the run's end
+    TRANSITION_FAILED = 8  #: a managed node refused a lifecycle transition (configure, activate)
+    INTERRUPTED = 130      #: stopped by Ctrl-C or SIGTERM (the summary covers the time run)
