@@ -1,0 +1,61 @@
+"""The monitor's concerns without a node: the status line and the run's samples."""
+import math
+
+import numpy as np
+from geometry_msgs.msg import WrenchStamped
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+
+from hydroexo_control.monitor import SampleLog, StatusLine
+from hydroexo_control.ros import topics as T
+
+WALL_NS = 1_797_400_824_397_000_000  # a wall-clock stamp, as a realtime plant or a driver sends
+
+
+def test_the_realtime_status_line_shows_the_runs_time_and_a_real_tracking_error():
+    """Realtime stamps are wall-clock times: the line shows the time since the first sample
+    (it used to show t = 1797400824.397 s), and a safe-state answer's NaN error does not replace
+    the last real one (it used to show [nan, nan, nan])."""
+    st = StatusLine("realtime")
+    for k in range(1500):
+        st.wrench(WALL_NS + k * 1_000_000, 3.0, 4.0, 0.5)
+    st.controller_error([1e-4, -2e-4, 3e-5])
+    st.controller_error([math.nan] * 3)
+    line = st.line("")
+    assert "t =   1.499 s" in line and "F_rms = [3 N, 4 N, 0.5 N m]" in line
+    assert "[1.00e-04, -2.00e-04, 3.00e-05] rad" in line and "nan" not in line
+    lock = StatusLine("lockstep")
+    lock.wrench(2_500_000_000, 0.0, 0.0, 0.0)
+    assert "t =   2.500 s" in lock.line("")  # simulated time is the stamp itself
+
+
+def _js(ns, names, positions):
+    m = JointState(name=names, position=positions, velocity=[0.0] * len(positions), effort=[0.0] * len(positions))
+    m.header.stamp = T.to_stamp(ns)
+    return serialize_message(m)
+
+
+def test_malformed_messages_are_counted_and_cost_nothing_else():
+    """Three JointStates with two positions, stamped like real samples, used to crash the monitor
+    at the end (summary.json became {"runs": []}); now they are counted and the samples stand."""
+    log = SampleLog("lockstep")
+    for k in range(5):
+        log.add(T.JOINT_STATES, _js(k * 1_000_000, ["ankle", "knee", "hip"], [0.1 * k, 0.5, -0.2]))
+        w = WrenchStamped()
+        w.header.stamp = T.to_stamp(k * 1_000_000)
+        log.add(T.WRENCH, serialize_message(w))
+    for k in range(3):
+        log.add(T.JOINT_STATES, _js(k * 1_000_000, ["ankle", "knee"], [9.0, 9.0]))
+    log.add(T.JOINT_STATES, b"\x00\x01\x00\x00garbage")
+    log.ingest()
+    assert log.rejected == {T.JOINT_STATES: 4}
+    assert "positions" in log.first_rejection[T.JOINT_STATES] or "must contain" in log.first_rejection[T.JOINT_STATES]
+    for k in range(5):
+        np.testing.assert_array_equal(log.samples[k * 1_000_000]["q"], [0.1 * k, 0.5, -0.2])
+
+
+def test_joints_are_recorded_by_name_whatever_order_the_driver_sends():
+    log = SampleLog("lockstep")
+    log.add(T.JOINT_STATES, _js(0, ["hip", "knee", "ankle"], [3.0, 2.0, 1.0]))
+    log.ingest()
+    np.testing.assert_array_equal(log.samples[0]["q"], [1.0, 2.0, 3.0])
