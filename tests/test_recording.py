@@ -557,13 +557,10 @@ def test_cli_info_recovers_an_unclosed_bag_and_says_so(tmp_path):
     assert again.returncode == 0 and "not closed cleanly" not in again.stderr
 
 
-@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
-def test_the_summary_keeps_the_answer_the_plant_applied(mode):
-    """A sample answered twice keeps the answer the plant applied. Real then safe (the end-of-run
-    watchdog, NaN internals): the real one in both modes, so a clean run does not read as
-    non-finite. Safe then real (a stale-data fault): lockstep steps on the first, the safe one;
-    realtime takes the newest command at its next tick, the real one."""
-
+def test_two_different_answers_for_one_sample_are_a_conflict_not_a_silent_pick():
+    """The motion node answers each sample once; a second, different command (or controller
+    state) for a stamp comes from someone else, or from a fault: it is reported as a conflict and
+    the first is kept. The same bytes twice are one message."""
     from hydroexo_control.monitor import SampleLog
     from hydroexo_control.ros import conversions as C
     from hydroexo_control.ros import topics as T
@@ -572,31 +569,11 @@ def test_the_summary_keeps_the_answer_the_plant_applied(mode):
     cmd = _cmd(np.random.default_rng(1), 0.005, True)
     ns = 5_000_000
     real_u = serialize_message(C.valve_command_msg(ns, cmd.u, cmd.low_level.saturated, 1))
-    safe_u = serialize_message(C.valve_command_msg(ns, np.zeros(3), [False] * 3, 2, safe_state=True))
-    real_state = serialize_message(C.controller_state_msg(ns, "c2", cmd))
-    nan = [float("nan")] * 3  # what the motion node's safe() sends
-    st = ControllerState(low_level="c2", fault=True, fault_reason="measurements stale", q_m_hat=nan, qd_m_hat=nan,
-                         tracking_error=nan, observer_velocity=nan, z3=nan, z4=nan, load_force_desired=nan,
-                         theta_q=[float("nan")] * 17, theta_q_observer=[float("nan")] * 17)
-    st.header.stamp = T.to_stamp(ns)
-    safe_state = serialize_message(st)
-
-    def ingest(commands, states):
+    forged_u = serialize_message(C.valve_command_msg(ns, np.zeros(3), [False] * 3, 2, safe_state=True))
+    for mode in ("lockstep", "realtime"):
         log = SampleLog(mode)
-        for data in commands:
+        for data in (real_u, real_u, forged_u):
             log.add(T.VALVE_COMMAND, data)
-        for data in states:
-            log.add(T.CONTROLLER_STATE, data)
         log.ingest()
-        return log.samples[ns]
-
-    slot = ingest([real_u, safe_u], [real_state, safe_state])
-    np.testing.assert_array_equal(slot["u"], cmd.u)
-    np.testing.assert_array_equal(slot["q_ref"], cmd.reference.q)
-    slot = ingest([safe_u, real_u], [safe_state, real_state])
-    if mode == "lockstep":
-        np.testing.assert_array_equal(slot["u"], np.zeros(3))
-        assert np.isnan(slot["q_ref"]).all()
-    else:
-        np.testing.assert_array_equal(slot["u"], cmd.u)
-        np.testing.assert_array_equal(slot["q_ref"], cmd.reference.q)
+        np.testing.assert_array_equal(log.samples[ns]["u"], cmd.u)
+        assert log.conflicts == ["/hydroexo/valve_command at 0.005 s"]

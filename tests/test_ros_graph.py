@@ -164,7 +164,8 @@ def test_controller_nodes_run_unchanged_against_a_standin_driver(tmp_path):
     env = ros_env(tmp_path)
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
-        "scenario": "set1", "high_level": "none", "low_level": "c1", "mode": "lockstep", "autostart": True}}}))
+        "scenario": "set1", "high_level": "none", "low_level": "c1", "mode": "lockstep", "autostart": True,
+        "trusted_plant": "standin_driver"}}}))
     with Procs() as procs:
         nodes = [procs.start(["-m", mod, "--ros-args", "--params-file", str(params)], env)
                  for mod in ("hydroexo_control.nodes.intent_node", "hydroexo_control.nodes.motion_node")]

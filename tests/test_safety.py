@@ -30,7 +30,9 @@ Q0 = [-2.2, 0.3, -0.2]
 class Harness:
     """An in-process node that plays a driver + intent and collects what the motion node answers."""
 
-    def __init__(self, env):
+    def __init__(self, env, publish=True):
+        """``publish``: play the driver and the intent (publishers on their topics); without it the
+        harness only listens (a graph with a plant and an intent node of its own)."""
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=int(env["ROS_DOMAIN_ID"]))
         self.node = rclpy.create_node("safety_harness", context=self.ctx)
@@ -38,10 +40,16 @@ class Harness:
         self.ex.add_node(self.node)
         self.pubs = {t: self.node.create_publisher(c, t, T.QOS) for t, c in
                      ((T.JOINT_STATES, JointState), (T.ACTUATOR_STATE, ActuatorState), (T.WRENCH, WrenchStamped),
-                      (T.MOTION_INTENT, MotionIntent))}
+                      (T.MOTION_INTENT, MotionIntent))} if publish else {}
         self.commands, self.diag = {}, []
-        self.sub_cmd = self.node.create_subscription(
-            ValveCommand, T.VALVE_COMMAND, lambda m: self.commands.__setitem__(T.stamp_ns(m.header), m), T.QOS_RECORD)
+        self.answers: dict[int, int] = {}  # stamp -> how many commands answered it
+
+        def on_command(m):
+            ns = T.stamp_ns(m.header)
+            self.commands[ns] = m
+            self.answers[ns] = self.answers.get(ns, 0) + 1
+
+        self.sub_cmd = self.node.create_subscription(ValveCommand, T.VALVE_COMMAND, on_command, T.QOS_RECORD)
         self.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, lambda m: self.diag.extend(m.status),
                                       T.QOS_RECORD)
         self.node.create_subscription(JointState, T.JOINT_STATES, lambda m: None, T.QOS)  # counts as a listener
@@ -51,13 +59,18 @@ class Harness:
         and this harness reads the motion node's commands (reliable QoS then delivers every sample)."""
         return all(p.get_subscription_count() >= 1 for p in self.pubs.values()) and self.sub_cmd.get_publisher_count() >= 1
 
-    def spin_until(self, cond, timeout=30.0):
+    def spin_until(self, cond, timeout=30.0, what=None):
+        """Spin until ``cond()``; after ``timeout`` s fail, saying ``what()`` (what was seen) if given."""
         t0 = time.monotonic()
         while not cond():
             self.ex.spin_once(timeout_sec=0.05)
-            assert time.monotonic() - t0 < timeout, "condition not met in time"
+            if time.monotonic() - t0 > timeout:
+                raise AssertionError("condition not met in time" + (f"; {what()}" if what else ""))
 
-    def sample(self, k, q=Q0, p1=2e7, n_pos=3, stamp_ns=None, intent=True):
+    def diag_messages(self, node):
+        return sorted({s.message for s in self.diag if s.name == node})
+
+    def sample(self, k, q=Q0, p1=2e7, n_pos=3, stamp_ns=None, intent=True, wait=True):
         ns = k * 1_000_000 if stamp_ns is None else stamp_ns
         st = T.to_stamp(ns)
         js = JointState(name=["ankle", "knee", "hip"][:n_pos], position=list(q)[:n_pos], velocity=[0.0] * n_pos,
@@ -73,6 +86,8 @@ class Harness:
         for topic, msg in ((T.JOINT_STATES, js), (T.ACTUATOR_STATE, act), (T.WRENCH, wr), (T.MOTION_INTENT, it)):
             if intent or topic != T.MOTION_INTENT:
                 self.pubs[topic].publish(msg)
+        if not wait:
+            return None
         self.spin_until(lambda: ns in self.commands)
         return self.commands[ns]
 
@@ -96,7 +111,9 @@ def _motion_node_and_harness(tmp_path, motion_params=None, autostart=True):
     (its process) and ``out`` (its output)."""
     env = ros_env(tmp_path)
     params = tmp_path / "p.yaml"
-    data = {"/**": {"ros__parameters": {"scenario": "set1", "high_level": "none", "low_level": "c2"}},
+    data = {"/**": {"ros__parameters": {"scenario": "set1", "high_level": "none", "low_level": "c2",
+                                        # the harness plays the plant and the intent (ros/trust.py)
+                                        "trusted_plant": "safety_harness", "trusted_intent": "safety_harness"}},
             "hydroexo_motion": {"ros__parameters": {"autostart": autostart} | (motion_params or {})}}
     params.write_text(yaml.safe_dump(data))
     run = SimpleNamespace()
@@ -127,22 +144,32 @@ def test_bad_measurements_latch_the_safe_state_until_cleared(tmp_path):
                                  for s in h.diag))
         assert "not finite" in h.clear().message
         assert not h.sample(9).safe_state                          # re-activated
-        cases = [dict(p1=7e7), dict(n_pos=2), dict(q=[-2.2, -0.1, -0.2]), dict(stamp_ns=1)]  # range, length,
-        k = 10                                                                              # workspace, stamp
+        cases = [dict(p1=7e7), dict(n_pos=2), dict(q=[-2.2, -0.1, -0.2])]  # range, length, workspace
+        k = 10
         for case in cases:
             assert not h.sample(k).safe_state
             assert h.sample(k + 1, **case).safe_state, case
             h.clear()
             k += 2
+        # a sample stamped before the newest one is rejected, not answered and not latched: the
+        # next sample is answered for real (it used to latch the node for good)
+        assert not h.sample(k).safe_state
+        first_answer = h.commands[1_000_000]  # sample 1 was answered long ago
+        h.sample(k + 1, stamp_ns=1_000_000, wait=False)
+        assert not h.sample(k + 1).safe_state
+        assert h.commands[1_000_000] is first_answer  # the late copy got no second answer
+    assert max(h.answers.values()) == 1  # every sample answered exactly once
     assert run.motion.returncode == 0, run.out  # the node never died
-    assert run.out.count("FAULT") == 5, run.out  # each fault logged once (no flood), 1 + 4 cases
+    assert run.out.count("FAULT") == 4, run.out  # each fault logged once (no flood), 1 + 3 cases
     assert "Traceback" not in run.out
 
 
-def test_after_a_short_outage_the_controller_resumes_and_after_a_long_one_it_is_reset(tmp_path):
-    """A missing intent puts the motion node in the safe state; when data come back within
-    stale_reset_after_s the controller goes on where it stopped, after a longer outage, or after
-    clear_fault, it is reset (counted as activations in its diagnostics)."""
+def test_after_a_short_outage_the_controller_resumes_and_after_a_long_one_it_restarts(tmp_path):
+    """A missing intent puts the motion node in the safe state; each sample is answered once, so
+    the sample that ends the outage is answered safe and the next one for real. Back within
+    stale_reset_after_s, the controller goes on where it stopped; after a longer outage it
+    restarts from the measured state (bumpless, estimates kept); after clear_fault it is reset.
+    Restarts and resets are counted as activations in its diagnostics."""
 
     def activations_reach(h, n):  # the motion node's diagnostics, every 0.5 s
         def seen():
@@ -155,38 +182,39 @@ def test_after_a_short_outage_the_controller_resumes_and_after_a_long_one_it_is_
         assert not any(h.sample(k).safe_state for k in range(5))
         activations_reach(h, 1)                              # the first sample activated it
         assert h.sample(5, intent=False).safe_state          # no intent: safe after 50 ms
-        # while latched, a sample is answered safe at once, then for real once complete
-        h.sample(6)
-        h.spin_until(lambda: not h.commands[6_000_000].safe_state, 10)  # back within 2 s: resumed
-        assert h.sample(7, intent=False).safe_state
+        assert h.sample(6).safe_state                        # answered at once, still latched; data are back
+        assert not h.sample(7).safe_state                    # resumed where it stopped
+        assert h.sample(8, intent=False).safe_state
         t0 = time.monotonic()
         h.spin_until(lambda: time.monotonic() - t0 > 2.5)
-        h.sample(8)
-        h.spin_until(lambda: not h.commands[8_000_000].safe_state, 10)  # back after 2.5 s: reset
-        activations_reach(h, 2)                              # the short outage did not reset it
-        assert h.sample(9, intent=False).safe_state
+        assert h.sample(9).safe_state
+        assert not h.sample(10).safe_state                   # back after 2.5 s: restarted
+        activations_reach(h, 2)                              # the short outage did not restart it
+        assert h.sample(11, intent=False).safe_state
         h.clear()
-        assert not h.sample(10).safe_state                   # cleared: reset, whatever the outage
+        assert not h.sample(12).safe_state                   # cleared: reset, whatever the outage
         activations_reach(h, 3)
     assert run.motion.returncode == 0, run.out
     resumes = [line for line in run.out.splitlines() if "data resumed after" in line]
     assert len(resumes) == 2, run.out
-    assert "controller resumed where it stopped" in resumes[0] and "controller reset" in resumes[1], resumes
-
+    assert "controller resumed where it stopped" in resumes[0], resumes
+    assert "controller restarted from the measured state" in resumes[1], resumes
+    assert max(h.answers.values()) == 1  # every sample answered exactly once
 
 def test_stale_intent_makes_the_motion_node_command_zero_flow(tmp_path):
     """A relay stops forwarding the motion intent at t = 0.3 s; the lockstep graph goes on with safe commands."""
     env = ros_env(tmp_path)
     params = tmp_path / "p.yaml"
     params.write_text(yaml.safe_dump({
-        "/**": {"ros__parameters": {"scenario": "set3", "duration_s": 0.6}},
+        # the relay forwards the intent: it is the intent's publisher here (ros/trust.py)
+        "/**": {"ros__parameters": {"scenario": "set3", "duration_s": 0.6, "trusted_intent": "fault_relay"}},
         "hydroexo_plant": {"ros__parameters": {"min_subscribers": 3}},
         "hydroexo_intent": {"ros__parameters": {"autostart": True}},
         # 2 s: only a stall of the intent path longer than that before 0.3 s would read as stale
         "hydroexo_motion": {"ros__parameters": {"lockstep_intent_timeout_s": 2.0, "autostart": True}}}))
     with Procs() as procs:
         args = ["--ros-args", "--params-file", str(params)]
-        h = Harness(env)
+        h = Harness(env, publish=False)
         try:
             procs.start(["-m", "hydroexo_control.nodes.intent_node", *args, "-r",
                          "/hydroexo/motion_intent:=/relay/motion_intent"], env)
@@ -199,7 +227,8 @@ def test_stale_intent_makes_the_motion_node_command_zero_flow(tmp_path):
             relay.wait_for("relay matched")
             plant = procs.start(["-m", "hydroexo_control.nodes.plant_node", *args], env)
             h.spin_until(lambda: plant.poll() is not None, 120)  # collect while it runs
-            h.spin_until(lambda: any(s.name == "hydroexo_motion" and "stale" in s.message for s in h.diag), 10)
+            h.spin_until(lambda: any(s.name == "hydroexo_motion" and "stale" in s.message for s in h.diag), 10,
+                         what=lambda: f"motion diagnostics: {h.diag_messages('hydroexo_motion')}")
             h.spin_until(lambda: len(h.commands) >= 601, 10)  # the last answers may still be on their way
         finally:
             h.close()
@@ -219,7 +248,8 @@ def test_realtime_plant_closes_the_valves_when_commands_stop(tmp_path):
     env = ros_env(tmp_path)
     params = tmp_path / "p.yaml"
     params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"scenario": "set3", "duration_s": 1.0,
-                                                                   "mode": "realtime"}},
+                                                                   "mode": "realtime",
+                                                                   "trusted_motion": "safety_harness"}},
                                       # 50 ms: a late answer of this Python test harness in the first
                                       # 0.3 s must not count; the stop at 0.3 s must
                                       "hydroexo_plant": {"ros__parameters": {"min_subscribers": 2,

@@ -18,4 +18,7 @@ class ExitCode(IntEnum):
     CONTROLLER_FAULT = 6   #: a controller node latched a fault that was not cleared by the end of the run
     DRIVER_LOST = 7        #: --plant external: the driver stopped publishing before the run's end
     TRANSITION_FAILED = 8  #: a managed node refused a lifecycle transition (configure, activate)
+    UNTRUSTED_INPUT = 9    #: a loop topic had a publisher it may not have, or two different messages for one stamp
+    RECORDING_FAILED = 10  #: the bag or the summary could not be written (e.g. a full disk); what was written is kept
+    DOMAIN_BUSY = 11       #: another hydroexo graph is on this ROS_DOMAIN_ID (its nodes are named); nothing started
     INTERRUPTED = 130      #: stopped by Ctrl-C or SIGTERM (the summary covers the time run)

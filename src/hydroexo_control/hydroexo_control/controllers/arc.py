@@ -245,6 +245,12 @@ class ArcController:
         self.theta_o = self.theta_nominal.copy()
         self.saturation_count = 0
 
+    def restart(self, meas: Measurements) -> None:
+        """Bumpless restart mid-run (after an outage): the observer at the measured y = q, ẏ_r = q̇;
+        the estimates θ̂_q, θ̄_q are kept (they are the machine's, not the moment's)."""
+        self.y = np.asarray(meas.q, dtype=float).copy()
+        self.v = np.asarray(meas.qd, dtype=float).copy()
+
     def update(self, t: float, meas: Measurements, ref: DesiredTrajectory) -> LowLevelOutput:
         x = np.concatenate([meas.q, meas.qd, self.y, self.v, meas.p1, meas.p2, meas.f_hm,
                             ref.q, ref.qd, ref.qdd, ref.qddd, self.theta, self.theta_o, self._constants])

@@ -68,8 +68,16 @@ class MotionController:
         self.low_level = make_low_level(low_level_kind, model, gains)
 
     def reset(self, meas: Measurements, q_m0: npt.ArrayLike) -> None:
+        """Activation (MODEL.md §7): differentiator at q_m(0) at rest, the low level's initial state."""
         self.differentiator.reset(q_m0)
         self.low_level.reset(meas)
+
+    def restart(self, meas: Measurements, q_m: npt.ArrayLike) -> None:
+        """Bumpless restart after an outage, from the measured state: the differentiator at the
+        current q_m moving at the measured rate q̇ (the intent restarts at the current pose, so
+        q_m ≈ q), the low level's observer at the measured q, q̇; adaptive estimates kept."""
+        self.differentiator.reset(q_m, meas.qd)
+        self.low_level.restart(meas)
 
     def update(self, t: float, meas: Measurements, q_m: npt.ArrayLike) -> MotionCommand:
         ref = self.differentiator.update(t, q_m)

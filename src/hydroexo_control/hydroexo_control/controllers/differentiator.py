@@ -74,10 +74,13 @@ class OutputDifferentiator:
     def with_pole(cls, omega: float, dt: float, hold: str = "foh") -> OutputDifferentiator:
         return cls(quadruple_pole_gains(omega), dt, hold)
 
-    def reset(self, q_m0: npt.ArrayLike) -> None:
-        """ξ1 = q_m(0), ξ2 = ξ3 = ξ4 = 0 (MODEL.md §7)."""
+    def reset(self, q_m0: npt.ArrayLike, qd_m0: npt.ArrayLike | None = None) -> None:
+        """ξ1 = q_m(0), ξ2 = q̇_m(0) (0 unless given), ξ3 = ξ4 = 0 (MODEL.md §7; a restart
+        mid-motion gives the current rate, so the reference does not jump)."""
         self.xi = np.zeros((4, 3))
         self.xi[0] = np.asarray(q_m0, dtype=float)
+        if qd_m0 is not None:
+            self.xi[1] = np.asarray(qd_m0, dtype=float)
         self._q_prev = None
 
     def update(self, t: float, q_m: npt.ArrayLike) -> DesiredTrajectory:

@@ -30,6 +30,9 @@ class PidController:
         self.integral = np.zeros(3)
         self.saturation_count = 0
 
+    def restart(self, meas: Measurements) -> None:
+        """Bumpless restart mid-run: C1 has no state but its integral, which is kept."""
+
     def update(self, t: float, meas: Measurements, ref: DesiredTrajectory) -> LowLevelOutput:
         g = self.gains
         z2 = meas.q - ref.q

@@ -30,11 +30,10 @@ SAMPLE_TYPES = {T.JOINT_STATES: JointState, T.ACTUATOR_STATE: ActuatorState, T.W
 class SampleLog:
     """Per-topic bytes in arrival order; :meth:`series` decodes them into the run's record.
 
-    ``mode`` (lockstep | realtime) decides which answer of a sample answered twice is kept: the
-    one the plant applied. During a stale-data fault the motion node answers safe at once and for
-    real when the sample is complete; after a realtime run its watchdog answers the last sample
-    safe once more. Lockstep steps on the first answer; realtime takes the newest command at its
-    next tick, so the latest non-safe one (the end-of-run answer comes after the last tick).
+    Every topic has one message per stamp: the motion node answers each sample once. A second,
+    different message of a topic for a stamp is a conflict (:attr:`conflicts`: which one the
+    machine saw cannot be told); the first is kept. Undecodable or malformed messages are counted
+    (:attr:`rejected`) and cost nothing else.
     """
 
     def __init__(self, mode: str):
@@ -44,6 +43,7 @@ class SampleLog:
         self.samples: dict[int, dict[str, Any]] = {}
         self.saturation_count = 0
         self.rejected: dict[str, int] = {}  # messages that could not be decoded or were malformed, per topic
+        self.conflicts: list[str] = []  # "topic at t s": two different messages for one stamp
         self.first_rejection: dict[str, str] = {}  # why the first of them was, per topic
 
     def add(self, topic: str, data: bytes) -> None:
@@ -52,16 +52,15 @@ class SampleLog:
     def ingest(self) -> None:
         """Decode the bytes kept so far into per-stamp slots (idempotent for what was ingested)."""
         raw, self.raw = self.raw, {topic: [] for topic in SAMPLE_TYPES}
-        lockstep = self.mode == "lockstep"
         for topic, items in raw.items():
             for data in items:
                 try:
-                    self._take(topic, data, lockstep)
+                    self._take(topic, data)
                 except (ValueError, IndexError, TypeError) as exc:  # MeasurementError is a ValueError
                     self.rejected[topic] = self.rejected.get(topic, 0) + 1
                     self.first_rejection.setdefault(topic, f"{type(exc).__name__}: {exc}")
 
-    def _take(self, topic: str, data: bytes, lockstep: bool) -> None:
+    def _take(self, topic: str, data: bytes) -> None:
         """One message into its stamp's slot; raises on a message that does not decode or has the
         wrong shape (it is then counted, and nothing of it is kept)."""
         msg = self.decoders[topic](data)
@@ -70,12 +69,15 @@ class SampleLog:
         if value is None:
             return
         slot = self.samples.setdefault(ns, {})
-        if topic == T.VALVE_COMMAND and "u" in slot and (lockstep or msg.safe_state):
-            return  # keep the answer the plant applied (see the class docstring)
+        key = "#" + topic  # the bytes that gave this topic's quantities, to tell a repeat from a conflict
+        if key in slot:
+            if slot[key] != data:
+                self.conflicts.append(f"{topic} at {ns * 1e-9:.3f} s")
+            return
+        slot[key] = data
         if topic == T.CONTROLLER_STATE:
-            if "q_ref" in slot and (lockstep or msg.fault):
-                return  # as for the command
             self.saturation_count = msg.saturation_count
+            slot["controller_fault"] = msg.fault_reason if msg.fault else ""
         slot.update(value)
 
     @staticmethod

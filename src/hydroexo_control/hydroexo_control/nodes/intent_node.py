@@ -14,6 +14,7 @@ logged once and reported on /hydroexo/diagnostics until ``~/clear_fault`` (std_s
 """
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -24,6 +25,7 @@ from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from hydroexo_sim.config import Field
 from hydroexo_sim.model import WorkspaceError
 
 from ..controllers.intent import IntentOutput
@@ -35,10 +37,16 @@ from ..ros.params import COMMON, declare_node_parameters
 from ..ros.run_config import RunConfig, resolve_run
 from ..ros.runtime import run_node
 from ..ros.safety import FaultLatch, diagnostics
-from ..ros.sync import StampSynchronizer
+from ..ros.sync import Conflict, StampSynchronizer
+from ..ros.trust import PublisherCheck, expected_publishers
 from ..ros.wire import WireMessage
 from ..runs.rig import build_intent
 from ..validation import MeasurementError, validate_measurements
+
+SCHEMA = COMMON | {
+    "stale_reset_after_s": Field("float", "when samples resume after a gap longer than this, the intent starts "
+                                 "again at the current pose (bumpless restart) [s] (wall clock)", ge=0.0, default=0.1),
+}
 
 
 class IntentNode(ManagedNode):
@@ -47,7 +55,7 @@ class IntentNode(ManagedNode):
 
     def __init__(self) -> None:
         super().__init__("hydroexo_intent")
-        self.p = declare_node_parameters(self, COMMON | MANAGED)
+        self.p = declare_node_parameters(self, SCHEMA | MANAGED, writable=("stale_reset_after_s",))
         self.latch = FaultLatch(self.get_logger())
         self.published = 0
         self.create_service(Trigger, "~/clear_fault", self.on_clear)
@@ -62,6 +70,7 @@ class IntentNode(ManagedNode):
         self.last_out: IntentOutput | None = None
         self.last_ns: int | None = None
         self.t_first: float | None = None  # stamp of the run's first good sample [s]
+        self.last_sample_at: float | None = None  # wall time (monotonic) of the newest complete sample
         self._wire = None  # the intent's CDR bytes, refilled in place every sample (ros/wire.py)
 
     # lifecycle -----------------------------------------------------------------------------------
@@ -71,8 +80,11 @@ class IntentNode(ManagedNode):
         self.sync = StampSynchronizer((T.JOINT_STATES, T.WRENCH))  # the high level needs no pressures
         self.pub = self.create_publisher(MotionIntent, T.MOTION_INTENT, T.QOS_PUB)
         self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS_PUB)
-        self.diag_timer = self.create_timer(0.5, self.publish_diagnostics,
-                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.trust = PublisherCheck(self, {t: w for t, w in expected_publishers(self.p).items()
+                                           if t in (T.JOINT_STATES, T.WRENCH)})
+        self.timers_ = [self.create_timer(0.5, self.publish_diagnostics, clock=wall),
+                        self.create_timer(0.25, self.check_trust, clock=wall)]
         return None
 
     def activate(self) -> str | None:
@@ -87,32 +99,44 @@ class IntentNode(ManagedNode):
         for sub in getattr(self, "_subs", []):
             self.destroy_subscription(sub)
         self._subscribed = False
-        self.destroy_timer(self.diag_timer)
+        for timer in self.timers_:
+            self.destroy_timer(timer)
         self.destroy_publisher(self.pub)
         self.destroy_publisher(self.pub_diag)
         self._clear_run()
         return None
 
     # samples -------------------------------------------------------------------------------------
-    def on_message(self, topic: str, msg: Any) -> None:
+    def on_message(self, topic: str, msg: Any, data: bytes = b"") -> None:
         if self.run is None:
             return
-        done = self.sync.add(topic, T.stamp_ns(msg.header), msg)
+        done = self.sync.add(topic, T.stamp_ns(msg.header), msg, data)
         if done is None:
             return
+        if isinstance(done, Conflict):
+            self.latch.trip(f"two different {done.topic} messages for the sample at {done.stamp * 1e-9:.3f} s "
+                            "(a second publisher?)", done.stamp * 1e-9)
+            self.hold(done.stamp)
+            return
         ns, msgs = done
-        if not self.answering:  # deactivated: hold the last good intent, keep the state
+        now = time.monotonic()
+        gap, self.last_sample_at = now - (self.last_sample_at or now), now
+        if not self.answering or self.latch.active:  # deactivated or latched: hold the last good intent
             self.hold(ns)
             return
         model = self.run.nominal
         try:
             meas = measurements_from_msgs(msgs[T.JOINT_STATES], None, msgs[T.WRENCH])
-            prev = self.last_ns * 1e-9 if self.last_ns is not None else None
-            validate_measurements(meas, model.params.p_sensor_max, prev, model, pressures=False)
+            validate_measurements(meas, model.params.p_sensor_max, None, model, pressures=False)
         except MeasurementError as exc:
             self.latch.trip(f"rejected sample: {exc}", ns * 1e-9)
             self.hold(ns)
             return
+        if self.active and gap > self.p["stale_reset_after_s"]:
+            # the samples stopped for a while (host stall, driver pause): start again at the current
+            # pose, as at activation, so that the intent does not jump (bumpless restart)
+            self.get_logger().warning(f"samples resumed after {gap * 1e3:.0f} ms: intent restarted at the current pose")
+            self.active = False
         self.last_ns = ns
         if self.t_first is None:
             self.t_first = meas.t
@@ -134,6 +158,11 @@ class IntentNode(ManagedNode):
         self.last_out = out
         self.publish_intent(ns, out)
 
+    def check_trust(self) -> None:
+        bad = self.trust.violations()
+        if bad:
+            self.latch.trip(f"untrusted input: {bad[0]}")
+
     def hold(self, ns: int) -> None:
         """Re-publish the last good intent under stamp ``ns`` (nothing before the first good one)."""
         if self.last_out is not None:
@@ -147,6 +176,7 @@ class IntentNode(ManagedNode):
 
     def on_clear(self, _request: Any, response: Any) -> Any:
         old = self.latch.clear()
+        self.active = False  # the intent starts again at the current pose
         response.success, response.message = True, (f"cleared: {old}" if old else "no fault was latched")
         return response
 

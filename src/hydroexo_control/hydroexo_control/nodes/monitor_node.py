@@ -33,6 +33,7 @@ from ..ros.conversions import plant_report_from_msg
 from ..ros.params import COMMON, declare_node_parameters
 from ..ros.run_config import resolve_run
 from ..ros.runtime import hosted_nodes, run_node
+from ..ros.trust import PublisherCheck, expected_publishers
 from ..runs.metrics import hydraulics_metrics, run_metrics
 
 SCHEMA = COMMON | {
@@ -98,6 +99,13 @@ class MonitorNode(Node):
         if self.p["status_period_s"] > 0:
             self.create_timer(self.p["status_period_s"], self.print_status, clock=self.wall)
         self.create_timer(0.2, self.check_final, clock=self.wall)
+        # trust on the wire: who publishes the loop's topics, and one publisher per topic
+        loop = expected_publishers(self.p)
+        if self.p["plant"] == "sim":
+            loop |= {T.PLANT_TRUTH: self.p["trusted_plant"], T.PLANT_REPORT: self.p["trusted_plant"]}
+        self.trust = PublisherCheck(self.tap, loop)
+        self._sequence: dict[str, int] = {}  # topic -> the newest publication sequence number taken
+        self.create_timer(0.25, self.check_trust, clock=self.wall)
 
     # ------------------------------------------------------------------ data
     def drain(self) -> None:
@@ -107,6 +115,7 @@ class MonitorNode(Node):
         for topic, sub in self.readers:
             while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
                 batch.append((taken[1]["received_timestamp"], topic, taken[0]))
+                self._check_sequence(topic, taken[1].get("publication_sequence_number"))
         batch.sort(key=lambda m: m[0])
         truths = []
         for recv_ns, topic, data in batch:
@@ -146,6 +155,25 @@ class MonitorNode(Node):
             elif topic == T.CONTROLLER_STATE:
                 self._states.append(data)
             self.log.add(topic, data)
+
+    def _check_sequence(self, topic: str, seq: int | None) -> None:
+        """Each writer numbers its messages 1, 2, 3, ...: numbers that go back on a loop topic
+        mean a second writer (or a restarted one) publishes on it."""
+        if seq is None or topic == T.DIAGNOSTICS or self.finished:
+            return
+        last = self._sequence.get(topic)
+        self._sequence[topic] = seq
+        if last is not None and seq <= last:
+            v = f"{topic}: message sequence numbers went back ({last} -> {seq}): a second publisher"
+            if v not in self.trust.seen:
+                self.trust.seen.append(v)
+                self.get_logger().error(f"untrusted input: {v}")
+
+    def check_trust(self) -> None:
+        if self.finished or self.final_stamp is not None:
+            return
+        for v in self.trust.violations():
+            self.get_logger().error(f"untrusted input: {v}", throttle_duration_sec=5.0)
 
     def on_plant_report(self, report: Any) -> None:
         if self.plant_timing.get("final") is True:
@@ -216,8 +244,20 @@ class MonitorNode(Node):
             plant_params = self.run.nominal.params  # the machine's constants; flow law as the plant reported it
             hydraulics = hydraulics_metrics(self.plant_events, plant_params) | {
                 "flow_law": self.plant_flow_law or plant_params.flow_law}
+        trust = self.trust.seen + [f"two different messages for one stamp: {c}" for c in self.log.conflicts[:20]]
+        # the motion node's state at the run's last answered sample: a fault still latched there is the run's
+        answered = [ns for ns, slot in self.log.samples.items() if "controller_fault" in slot]
+        controller_fault = self.log.samples[max(answered)]["controller_fault"] if answered else ""
+        if "stale" in controller_fault.split(":")[0]:
+            controller_fault = ""  # missing data: that fault clears itself when data come; not a latched one
+        fault = self.fault or (f"untrusted input: {trust[0]}" if trust else "") or (
+            f"controller fault not cleared at the end of the run: {controller_fault}" if controller_fault else "")
+        if trust:
+            self.exit_code = int(ExitCode.UNTRUSTED_INPUT)
+        elif controller_fault and not self.fault:
+            self.exit_code = int(ExitCode.CONTROLLER_FAULT)
         if s["t"].size:
-            metrics = run_metrics(self.run.scenario, self.run.spec, s, self.fault or None, theta_nom,
+            metrics = run_metrics(self.run.scenario, self.run.spec, s, fault or None, theta_nom,
                                   self.log.saturation_count, hydraulics)
         else:
             metrics = {"label": self.run.spec.label, "stable": False}
@@ -228,6 +268,8 @@ class MonitorNode(Node):
         summary = build_summary(self.run.scenario, self.run.mode, interrupted, metrics, self.plant_timing,
                                 int(s["t"].size), self.node_faults, time.monotonic() - self.t_wall0, bag)
         summary["plant"] = self.p["plant"]
+        summary["trust"] = {"violations": trust, "ok": not trust}
+        summary["controller_fault_at_end"] = controller_fault or None
         summary["rejected_messages"] = {topic: {"count": n, "first": self.log.first_rejection[topic]}
                                         for topic, n in self.log.rejected.items()}
         if self.ended_by:

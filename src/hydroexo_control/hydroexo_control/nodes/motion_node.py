@@ -38,7 +38,8 @@ from ..ros.params import COMMON, declare_node_parameters
 from ..ros.run_config import RunConfig, resolve_run
 from ..ros.runtime import run_node
 from ..ros.safety import FaultLatch, diagnostics
-from ..ros.sync import StampSynchronizer
+from ..ros.sync import Conflict, StampSynchronizer
+from ..ros.trust import PublisherCheck, expected_publishers
 from ..ros.wire import WireMessage
 from ..validation import MeasurementError, validate_measurements
 
@@ -83,7 +84,8 @@ class MotionNode(ManagedNode):
         self.active = False
         self._cmd_wire = self._state_wire = None  # CDR bytes refilled in place every sample (ros/wire.py)
         self.last_ns: int | None = None
-        self.last_safe_ns: int | None = None
+        self.answered_ns: int | None = None  # the newest sample stamp answered (each is answered once)
+        self._restart_at_measured_state = False
         self.last_js_at: float | None = None
         self.stale_since: float | None = None  # wall time (monotonic) the data went stale
         self.sync = StampSynchronizer(_TOPICS)
@@ -92,8 +94,10 @@ class MotionNode(ManagedNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS_PUB)
         self.timeout = self.p["intent_timeout_s"] if self.run.mode == "realtime" else self.p["lockstep_intent_timeout_s"]
         self.waiting: dict[int, float] = {}   # measurement stamps still waiting for their intent
+        self.trust = PublisherCheck(self, {t: w for t, w in expected_publishers(self.p).items() if t in _TOPICS})
         self._timers = [self.create_timer(min(self.timeout / 2, 0.1), self.watchdog, clock=self.wall),
-                       self.create_timer(0.5, self.publish_diagnostics, clock=self.wall)]
+                        self.create_timer(0.5, self.publish_diagnostics, clock=self.wall),
+                        self.create_timer(0.25, self.check_trust, clock=self.wall)]
         return None
 
     def activate(self) -> str | None:
@@ -121,34 +125,48 @@ class MotionNode(ManagedNode):
         return None
 
     # ------------------------------------------------------------------ samples
-    def on_message(self, topic: str, msg: Any) -> None:
+    def on_message(self, topic: str, msg: Any, data: bytes = b"") -> None:
+        """Each sample stamp is answered exactly once: for real when it is complete and usable,
+        with the safe command otherwise (as soon as its joint states arrive if the node is
+        deactivated or latched, or when its intent is stale)."""
         if self.run is None:
             return
         ns = T.stamp_ns(msg.header)
+        fresh = topic == T.JOINT_STATES and (self.answered_ns is None or ns > self.answered_ns)
         if not self.answering:  # deactivated: every new sample gets the safe command, the state is kept
-            if topic == T.JOINT_STATES and (self.last_safe_ns is None or ns > self.last_safe_ns):
+            if fresh:
                 self.safe(ns, "inactive: deactivated")
             return
         if self.latch.active and self.latch.kind == "bad":  # answer every new sample at once, whatever arrives
-            if topic == T.JOINT_STATES and (self.last_safe_ns is None or ns > self.last_safe_ns):
+            if fresh:
                 self.safe(ns)
             return
-        if self.latch.active and topic == T.JOINT_STATES and (self.last_safe_ns is None or ns > self.last_safe_ns):
-            self.safe(ns)  # stale intent: safe until a complete sample shows the intent is back
-        if topic == T.JOINT_STATES:
+        if fresh:
             self.last_js_at = time.monotonic()
-            if ns not in self.waiting:
+            if self.latch.active:
+                self.safe(ns)  # stale intent: safe until a complete sample shows the intent is back
+            elif ns not in self.waiting:
                 self.waiting[ns] = self.last_js_at
-        done = self.sync.add(topic, ns, msg)
+        done = self.sync.add(topic, ns, msg, data)
         if done is None:
+            return
+        if isinstance(done, Conflict):
+            self.latch.trip(f"two different {done.topic} messages for the sample at {done.stamp * 1e-9:.3f} s "
+                            "(a second publisher?)", done.stamp * 1e-9)
+            if self.answered_ns is None or done.stamp > self.answered_ns:
+                self.safe(done.stamp)
             return
         ns, msgs = done
         self.waiting = {s: t for s, t in self.waiting.items() if s > ns}
+        if self.answered_ns is not None and ns <= self.answered_ns:
+            was_stale = self.latch.active  # answered safe already: the intent is back, the next sample resumes
+            if was_stale:
+                self._resume_after_outage()
+            return
         try:
             meas = measurements_from_msgs(msgs[T.JOINT_STATES], msgs[T.ACTUATOR_STATE], msgs[T.WRENCH])
             q_m = q_m_from_intent(msgs[T.MOTION_INTENT])
-            prev = self.last_ns * 1e-9 if self.last_ns is not None else None
-            validate_measurements(meas, self.run.nominal.params.p_sensor_max, prev, self.run.nominal)
+            validate_measurements(meas, self.run.nominal.params.p_sensor_max, None, self.run.nominal)
             if not np.all(np.isfinite(q_m)):
                 raise MeasurementError(f"motion intent q_m is not finite: {q_m.tolist()}")
         except MeasurementError as exc:
@@ -157,21 +175,19 @@ class MotionNode(ManagedNode):
             return
         self.last_ns = ns
         if self.latch.active:  # a stale-data fault, and the data are back
-            outage = time.monotonic() - self.stale_since
-            # a reset after a dropout of a few ms (nominal estimates, observer re-initialised) was
-            # itself the disturbance that took a chamber past P_s in realtime runs
-            self.active = self.active and outage <= self.p["stale_reset_after_s"]
-            self.get_logger().warning(f"data resumed after {outage * 1e3:.1f} ms: leaving the safe state, "
-                                      + ("controller resumed where it stopped" if self.active else "controller reset"))
-            self.latch.clear()
-            self.stale_recoveries += 1
+            self._resume_after_outage()
         if not self.active:  # activate: differentiator at q_m(0), observer at q(0), estimates nominal
             self.motion.reset(meas, q_m)
             self.active = True
             self.activations += 1
+        elif self._restart_at_measured_state:  # after a long outage: bumpless, from where the machine is now
+            self.motion.restart(meas, q_m)
+            self.activations += 1
+        self._restart_at_measured_state = False
         cmd = self.motion.update(meas.t, meas, q_m)
         low = self.motion.low_level
         self.sequence += 1
+        self.answered_ns = ns
         cmd_args = (ns, cmd.u, cmd.low_level.saturated, self.sequence)
         if self._cmd_wire is None:
             self._cmd_wire = WireMessage(valve_command_msg(*cmd_args))
@@ -184,12 +200,25 @@ class MotionNode(ManagedNode):
             self._state_wire = WireMessage(controller_state_msg(*state_args))
         self.pub_state.publish(controller_state_msg(*state_args, msg=self._state_wire).tobytes())
 
+    def _resume_after_outage(self) -> None:
+        outage = time.monotonic() - (self.stale_since or time.monotonic())
+        long = outage > self.p["stale_reset_after_s"]
+        # a reset to nominal estimates after a dropout was itself the disturbance that took a
+        # chamber past P_s (realtime); after a long one the controller restarts from the measured
+        # state instead, its estimates kept (bumpless)
+        self._restart_at_measured_state = self.active and long
+        self.get_logger().warning(f"data resumed after {outage * 1e3:.1f} ms: leaving the safe state, "
+                                  + ("controller restarted from the measured state" if long
+                                     else "controller resumed where it stopped"))
+        self.latch.clear()
+        self.stale_recoveries += 1
+
     def safe(self, ns: int, why: str = "") -> None:
         """Answer sample ``ns`` with zero valve flow, flagged safe_state: for a fault (``why``
         empty: the latched reason), or because the node is deactivated (``why`` says so)."""
         self.sequence += 1
         self.safe_commands += 1
-        self.last_safe_ns = ns
+        self.answered_ns = ns
         if self.latch.kind != "stale" and not why:  # a stale-data fault decides when the data are back
             self.active = False  # re-activate (reset) on the first good sample after a clear
         self.pub_cmd.publish(valve_command_msg(ns, _ZERO, [False] * 3, self.sequence, safe_state=True))
@@ -204,15 +233,16 @@ class MotionNode(ManagedNode):
 
     def watchdog(self) -> None:
         """Measurements without a motion intent for too long: the intent is stale -> safe state.
-        Realtime, no measurement for too long: the state is stale -> safe command under the last stamp."""
+        Realtime, no measurement for too long: the data are stale (latched; nothing is sent: the
+        plant applies 0 V to a stale command itself)."""
         if not self.answering:
             return
         now = time.monotonic()
         if (self.run.mode == "realtime" and self.active and self.last_js_at is not None
                 and now - self.last_js_at > self.timeout and not self.latch.active):
+            # no command: the sample was answered, and the plant applies 0 V to a stale command itself
             self.latch.trip(f"measurements stale: none for {(now - self.last_js_at) * 1e3:.1f} ms", kind="stale")
             self.stale_since = self.last_js_at
-            self.safe(self.last_ns or 0)
         stale = [s for s, t in self.waiting.items() if now - t > self.timeout]
         if not stale:
             return
@@ -222,7 +252,13 @@ class MotionNode(ManagedNode):
         self.latch.trip(f"motion intent stale: none for the sample at {ns * 1e-9:.3f} s within "
                         f"{self.timeout * 1e3:g} ms", ns * 1e-9, kind="stale")
         self.waiting = {s: t for s, t in self.waiting.items() if s > ns}
-        self.safe(ns)
+        if self.answered_ns is None or ns > self.answered_ns:
+            self.safe(ns)
+
+    def check_trust(self) -> None:
+        bad = self.trust.violations()
+        if bad and not (self.latch.active and self.latch.kind == "bad"):
+            self.latch.trip(f"untrusted input: {bad[0]}")
 
     def on_clear(self, _request: Any, response: Any) -> Any:
         old = self.latch.clear()

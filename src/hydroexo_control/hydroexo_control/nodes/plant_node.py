@@ -14,6 +14,7 @@ wrench) plus the simulation's ground truth, and applies the valve commands it re
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -36,6 +37,7 @@ from ..ros.params import COMMON, declare_node_parameters
 from ..ros.run_config import resolve_run
 from ..ros.runtime import run_node
 from ..ros.safety import diagnostics
+from ..ros.trust import PublisherCheck
 from ..ros.wire import WireMessage
 from ..runs.rig import build_plant
 
@@ -76,7 +78,12 @@ class PlantNode(Node):
         self.relief_was_open = np.zeros(6, dtype=bool)  # which relief valves were open after the last step
         self.pub_clock = self.create_publisher(ClockMsg, T.CLOCK, 10) if self.run.mode == "lockstep" else None
         # the loop's messages travel as CDR bytes (ros/wire.py): no rclpy message objects per sample
-        wire.subscribe(self, {T.VALVE_COMMAND: ValveCommand}, lambda _topic, msg: self.on_command(msg), T.QOS)
+        wire.subscribe(self, {T.VALVE_COMMAND: ValveCommand}, lambda _topic, msg, data: self.on_command(msg, data), T.QOS)
+        self.answers: dict[int, bytes] = {}  # stamp -> the command's bytes, for the recent samples
+        self.applied_ns = -1  # realtime: the newest sample whose command was applied
+        self.rejected_commands = 0
+        self.trust = PublisherCheck(self, {T.VALVE_COMMAND: self.p["trusted_motion"]})
+        self.create_timer(0.25, self.check_trust, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.u = np.zeros(3)
         self.u_at = None
@@ -171,14 +178,38 @@ class PlantNode(Node):
             self._truth_wire = WireMessage(plant_truth_msg(ns, x_h, x_e, finished=last))
         self.pub_truth.publish(plant_truth_msg(ns, x_h, x_e, finished=last, msg=self._truth_wire).tobytes())
 
-    def on_command(self, msg):
+    def check_trust(self) -> None:
+        bad = self.trust.violations()
+        if bad and not self.finished:
+            self.stop(f"untrusted input: {bad[0]}", code=ExitCode.UNTRUSTED_INPUT)
+
+    def on_command(self, msg: Any, data: bytes = b"") -> None:
+        """Apply the command answering a sample: lockstep, the awaited one; realtime, the newest of
+        those published. A second, different command for one stamp is a fault: which one the
+        motion node sent cannot be told."""
+        if self.finished:
+            return
         ns = T.stamp_ns(msg.header)
+        seen = self.answers.get(ns)
+        if seen is not None and seen != data:
+            self.stop(f"untrusted input: two different valve commands for the sample at {ns * 1e-9:.3f} s "
+                      "(a second publisher?)", code=ExitCode.UNTRUSTED_INPUT)
+            return
+        if seen is not None:
+            return  # the same command twice
+        self.answers[ns] = data
+        if len(self.answers) > 2000:
+            self.answers.pop(next(iter(self.answers)))
         try:
             u = u_from_valve_command(msg)
         except ValueError as exc:
             self.get_logger().error(f"rejected valve command: {exc}", throttle_duration_sec=1.0)
             return
         if self.run.mode == "realtime":
+            if ns not in self.sent or ns <= self.applied_ns:
+                self.rejected_commands += 1  # not an answer to a sample of this run, or older than the newest
+                return
+            self.applied_ns = ns
             t_sent = self.sent.pop(ns, None)
             if t_sent is not None:
                 lat = time.perf_counter() - t_sent

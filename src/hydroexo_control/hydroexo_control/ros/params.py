@@ -29,6 +29,12 @@ COMMON = {
                   choices=("lockstep", "realtime"), default="lockstep"),
     "duration_s": Field("float", "run length [s]; 0 = the scenario's", ge=0.0, le=3600.0, default=0.0),
     "gains_file": Field("str", "controller gains YAML; empty = config/controllers.yaml", default=""),
+    # trust on the wire (ros/trust.py): the one node that may publish each loop topic
+    "trusted_plant": Field("str", "the node that may publish the measurements (joint states, actuator state, "
+                           "wrench); empty = one publisher of any name (an external driver)", default="hydroexo_plant"),
+    "trusted_intent": Field("str", "the node that may publish the motion intent", default="hydroexo_intent"),
+    "trusted_motion": Field("str", "the node that may publish the valve commands and controller state",
+                            default="hydroexo_motion"),
 }
 
 _ROS_OWN = {"use_sim_time", "start_type_description_service"}

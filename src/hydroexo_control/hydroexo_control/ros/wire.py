@@ -415,10 +415,12 @@ class WireMessage(_Fields):
         return bytes(self.buffer)
 
 
-def subscribe(node: Any, topics: dict[str, Any], on_message: Callable[[str, Any], object], qos: Any) -> list[Any]:
+def subscribe(node: Any, topics: dict[str, Any], on_message: Callable[[str, Any, bytes], object],
+              qos: Any) -> list[Any]:
     """Subscribe ``node`` to every ``topic: msg_class`` of ``topics`` as CDR bytes; each message is
-    decoded (a :class:`Decoder` per topic) and handed to ``on_message(topic, msg)``. A message that
-    does not decode is dropped and logged (at most once a second). Returns the subscriptions."""
+    decoded (a :class:`Decoder` per topic) and handed to ``on_message(topic, msg, data)`` with its
+    bytes. A message that does not decode is dropped and logged (at most once a second). Returns
+    the subscriptions."""
     subs = []
     for topic, msg_class in topics.items():
         decoder = Decoder(msg_class)
@@ -430,7 +432,7 @@ def subscribe(node: Any, topics: dict[str, Any], on_message: Callable[[str, Any]
                 node.get_logger().error(f"dropped an undecodable message on {topic}: {exc}",
                                         throttle_duration_sec=1.0)
                 return
-            on_message(topic, msg)
+            on_message(topic, msg, data)
 
         subs.append(node.create_subscription(msg_class, topic, callback, qos, raw=True))
     return subs
