@@ -70,7 +70,9 @@ class Harness:
     def diag_messages(self, node):
         return sorted({s.message for s in self.diag if s.name == node})
 
-    def sample(self, k, q=Q0, p1=2e7, n_pos=3, stamp_ns=None, intent=True, wait=True):
+    def sample(self, k, q=Q0, p1=2e7, n_pos=3, stamp_ns=None, intent=True, wait=True, only=None):
+        """Publish sample ``k`` (``only``: just these topics of it) and, with ``wait``, return the
+        command that answers it."""
         ns = k * 1_000_000 if stamp_ns is None else stamp_ns
         st = T.to_stamp(ns)
         js = JointState(name=["ankle", "knee", "hip"][:n_pos], position=list(q)[:n_pos], velocity=[0.0] * n_pos,
@@ -84,7 +86,7 @@ class Harness:
         it = MotionIntent(x_m=[0.0] * 3, q_m=list(Q0), force_integral=[0.0] * 3, theta_f=[0.0] * 6, z1=[0.0] * 3)
         it.header.stamp = st
         for topic, msg in ((T.JOINT_STATES, js), (T.ACTUATOR_STATE, act), (T.WRENCH, wr), (T.MOTION_INTENT, it)):
-            if intent or topic != T.MOTION_INTENT:
+            if (intent or topic != T.MOTION_INTENT) and (only is None or topic in only):
                 self.pubs[topic].publish(msg)
         if not wait:
             return None

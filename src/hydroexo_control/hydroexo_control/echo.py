@@ -197,6 +197,12 @@ def _main(argv) -> int:
     if not (args.timeout >= 0 and math.isfinite(args.timeout)):
         parser.error(f"--timeout must be a finite number of seconds >= 0, got {args.timeout}")
     count = 1 if args.once else args.count
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
+    try:
+        validate_full_topic_name(args.topic if args.topic.startswith(("/", "~")) else "/" + args.topic)
+    except Exception as exc:  # noqa: BLE001 - rclpy raises its own InvalidTopicNameException
+        parser.error(f"{args.topic!r} is not a valid topic name: {getattr(exc, 'error_msg', exc)}")
 
     signal.signal(signal.SIGTERM, _sigterm)
     rclpy.init(args=full)

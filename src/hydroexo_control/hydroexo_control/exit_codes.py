@@ -1,9 +1,15 @@
-"""The exit codes of every hydroexo command and node process, in one place (README lists them)."""
+"""The exit codes of every hydroexo command and node process, in one place (README lists them),
+and the line a node process prints before it creates its nodes (the launcher tells its own nodes
+from another graph's namesakes by it)."""
 from __future__ import annotations
 
 from enum import IntEnum
 
-__all__ = ["ExitCode"]
+__all__ = ["ExitCode", "NODES_CREATING"]
+
+#: printed (then the comma-separated node names) by a node process just before it creates its
+#: nodes: a name in the graph before this line is another graph's
+NODES_CREATING = "[hydroexo] creating nodes:"
 
 
 class ExitCode(IntEnum):
@@ -20,5 +26,5 @@ class ExitCode(IntEnum):
     TRANSITION_FAILED = 8  #: a managed node refused a lifecycle transition (configure, activate)
     UNTRUSTED_INPUT = 9    #: a loop topic had a publisher it may not have, or two different messages for one stamp
     RECORDING_FAILED = 10  #: the bag or the summary could not be written (e.g. a full disk); what was written is kept
-    DOMAIN_BUSY = 11       #: another hydroexo graph is on this ROS_DOMAIN_ID (its nodes are named); nothing started
+    DOMAIN_BUSY = 11       #: another hydroexo graph is on this ROS_DOMAIN_ID (its nodes are named); this one stopped
     INTERRUPTED = 130      #: stopped by Ctrl-C or SIGTERM (the summary covers the time run)

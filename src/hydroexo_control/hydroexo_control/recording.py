@@ -52,6 +52,9 @@ __all__ = ["BagRecorder", "BagError", "NotABagError", "BagBusyError", "UnclosedB
 RECORDER_QOS_DEPTH = 10  # 1 (count): depth of the reliable, volatile QoS the project publishes with
 _MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_LEN = 1 + 8 + 20  # opcode, record length, summary_start + summary_offset_start + crc
+#: a file the recorder holds in the bag folder while it records, and gives back when writing fails
+#: (a full disk): the room to close the bag in place and to write metadata.yaml and the summary
+RESERVE_NAME, RESERVE_BYTES = ".hydroexo-reserve", 256 * 1024
 _OFFERED_QOS = yaml.safe_dump([{
     "history": "keep_last", "depth": RECORDER_QOS_DEPTH, "reliability": "reliable", "durability": "volatile",
     "deadline": {"sec": 0, "nsec": 0}, "lifespan": {"sec": 0, "nsec": 0}, "liveliness": "automatic",
@@ -209,6 +212,7 @@ class BagRecorder:
             raise FileExistsError(f"bag path {path} exists and is not an empty directory; "
                                   "record into a new directory (a bag is never appended to)")
         path.mkdir(parents=True, exist_ok=True)
+        (path / RESERVE_NAME).write_bytes(b"\0" * RESERVE_BYTES)
         self._path = path
         self._topics = dict(topics)
         self._channels = [(t, typ, typestore.generate_msgdef(typ, ros_version=2)[0]) for t, typ in topics.items()]
@@ -281,7 +285,12 @@ class BagRecorder:
             raise ValueError(f"t_ns for {topic} must be in [0, 2**63) ns, got {t_ns}")
         with self._lock:
             self._check_usable()
-            self._file.writer.add_message(channel_id, t_ns, bytes(data), t_ns)
+            try:
+                self._file.writer.add_message(channel_id, t_ns, bytes(data), t_ns)
+            except OSError as exc:  # a chunk filled up and could not be written
+                self._error = exc
+                (self._path / RESERVE_NAME).unlink(missing_ok=True)
+                raise BagError(f"writing {self._path} failed: {exc}") from exc
             self._counts[topic] += 1
             self._t_min = t_ns if self._t_min is None else min(self._t_min, t_ns)
             self._t_max = max(self._t_max, t_ns)
@@ -308,6 +317,7 @@ class BagRecorder:
             self._file.writer.flush()
         except OSError as exc:  # e.g. ENOSPC: later writes and close() report it
             self._error = exc
+            (self._path / RESERVE_NAME).unlink(missing_ok=True)
             raise BagError(f"writing {self._path} failed: {exc}") from exc
         self._flushed = dict(self._counts)
         self._oldest_pending = None
@@ -342,12 +352,17 @@ class BagRecorder:
                     info = _metadata(self.mcap_path.name, self._channels, counts, self._t_min or 0, self._t_max,
                                      {"hydroexo.writer": "hydroexo_control.recording.BagRecorder",
                                       "hydroexo.flush_period_s": f"{self._flush_period:g}"})
+                    (self._path / RESERVE_NAME).unlink(missing_ok=True)
                     self._file.finish(info)
                     _write_metadata_yaml(self._path, info)
             except OSError as exc:
                 self._error = exc
             finally:
-                self._stream.close()  # drops the flock
+                (self._path / RESERVE_NAME).unlink(missing_ok=True)  # the room recovery and the summary need
+                try:
+                    self._stream.close()  # drops the flock
+                except OSError:
+                    pass  # its buffer could not be written either; what was flushed is on disk
         if self._error is not None:
             raise BagError(f"writing {self._path} failed: {self._error}; the bag holds what was flushed "
                            f"before (recover() makes it readable)") from self._error
@@ -476,6 +491,20 @@ def _read_complete(f: IO[bytes], good_end: int):
     return schemas, channels, messages
 
 
+def _close_in_place(mcap: Path, good_end: int) -> None:
+    """Cut the file after its last complete record and end it with DataEnd, an empty Footer and
+    the magic (about 40 bytes: the torn tail it drops frees at least as much, mostly)."""
+    builder = RecordBuilder()
+    DataEnd(0).write(builder)
+    Footer(0, 0, 0).write(builder)
+    with mcap.open("r+b") as f:
+        f.truncate(good_end)
+        f.seek(good_end)
+        f.write(builder.end() + _MAGIC)
+        f.flush()
+        os.fsync(f.fileno())
+
+
 def recover(path: Path) -> RecoveryReport:
     """Make a bag left unclosed by a crash readable again; a clean bag is left untouched.
 
@@ -516,20 +545,28 @@ def recover(path: Path) -> RecoveryReport:
         order = sorted(channels)
         described = [(channels[c].topic, schemas[channels[c].schema_id].name,
                       schemas[channels[c].schema_id].data.decode()) for c in order]
+        per_channel = dict.fromkeys(order, 0)
+        for m in messages:
+            per_channel[m.channel_id] += 1
+        times = [m.log_time for m in messages]
+        info = _metadata(mcap.name, described, [per_channel[c] for c in order], min(times, default=0),
+                         max(times, default=0), {"hydroexo.recovered": "true"})
+        (path / RESERVE_NAME).unlink(missing_ok=True)
         try:
             with tmp.open("wb") as dst:
                 out = _McapFile(dst, described)
                 new_id = dict(zip(order, out.channel_ids))
-                per_channel = dict.fromkeys(order, 0)
                 for m in messages:
                     out.writer.add_message(new_id[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence)
-                    per_channel[m.channel_id] += 1
-                times = [m.log_time for m in messages]
-                info = _metadata(mcap.name, described, [per_channel[c] for c in order], min(times, default=0),
-                                 max(times, default=0), {"hydroexo.recovered": "true"})
                 out.finish(info)
                 os.fsync(dst.fileno())
             os.replace(tmp, mcap)
+        except OSError:
+            # no room for a rewritten copy (a full disk): close the file where it is instead, after
+            # its last complete record, without a summary (readers scan it; rosbags and mcap do)
+            tmp.unlink(missing_ok=True)
+            info["custom_data"]["hydroexo.recovered"] = "in place, without a summary (the disk was full)"
+            _close_in_place(mcap, good_end)
         finally:
             tmp.unlink(missing_ok=True)
         _write_metadata_yaml(path, info)

@@ -132,9 +132,10 @@ class IntentNode(ManagedNode):
             self.latch.trip(f"rejected sample: {exc}", ns * 1e-9)
             self.hold(ns)
             return
-        if self.active and gap > self.p["stale_reset_after_s"]:
+        if self.active and self.run.mode == "realtime" and gap > self.p["stale_reset_after_s"]:
             # the samples stopped for a while (host stall, driver pause): start again at the current
-            # pose, as at activation, so that the intent does not jump (bumpless restart)
+            # pose, as at activation, so that the intent does not jump (bumpless restart). Lockstep,
+            # the plant waited too: nothing moved, and the run stays identical to the batch runner's
             self.get_logger().warning(f"samples resumed after {gap * 1e3:.0f} ms: intent restarted at the current pose")
             self.active = False
         self.last_ns = ns

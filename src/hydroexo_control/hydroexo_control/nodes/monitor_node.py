@@ -23,11 +23,12 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
-from hydroexo_sim.config import Field
+from hydroexo_sim.config import ConfigError, Field
 
 from ..controllers import nominal_theta_q
 from ..exit_codes import ExitCode
 from ..monitor import SAMPLE_TYPES, SampleLog, StatusLine, build_summary, write_summary
+from ..recording import BagError, BagRecorder
 from ..ros import topics as T
 from ..ros.conversions import plant_report_from_msg
 from ..ros.params import COMMON, declare_node_parameters
@@ -70,7 +71,8 @@ class MonitorNode(Node):
         self._wrench = self.log.decoders[T.WRENCH]  # the status line reads the wrench live
         self._states: collections.deque[bytes] = collections.deque(maxlen=50)  # newest controller states
         self.truth_seen = False
-        self.node_faults: dict[str, str] = {}
+        self.node_faults: dict[str, str] = {}  # each controller node's first ERROR during the run
+        self.node_latest: dict[str, tuple[int, str]] = {}  # each controller node's newest (level, message)
         self.fault = ""
         self.final_stamp: int | None = None
         self.final_seen_at = 0.0
@@ -82,9 +84,10 @@ class MonitorNode(Node):
         self.plant_flow_law = ""
         self.recorder = None
         if self.p["record_dir"]:
-            from ..recording import BagRecorder
-
-            self.recorder = BagRecorder(Path(self.p["record_dir"]), T.TOPICS)
+            try:
+                self.recorder = BagRecorder(Path(self.p["record_dir"]), T.TOPICS)
+            except (OSError, BagError) as exc:  # a full disk, a read-only folder: nothing starts
+                raise ConfigError(self.p["record_dir"], "<bag>", f"cannot record there: {exc}") from None
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.t_wall0 = time.monotonic()
         if self.p["niceness"] and hosted_nodes() == ["hydroexo_monitor"]:  # never the control loop's process
@@ -138,13 +141,19 @@ class MonitorNode(Node):
         if self.finished:  # the summary is written and the bag closed: late messages are not part of the run
             return
         if self.recorder is not None:
-            self.recorder.write(topic, data, recv_ns)
+            try:
+                self.recorder.write(topic, data, recv_ns)
+            except BagError as exc:  # e.g. the disk is full: stop the run cleanly, keep what was written
+                self.recording_failed(str(exc))
+                return
         if topic == T.PLANT_REPORT:
             self.on_plant_report(deserialize_message(data, PlantReport))
         elif topic == T.DIAGNOSTICS:
             for st in deserialize_message(data, DiagnosticArray).status:
-                if st.name != "hydroexo_plant" and st.level == b"\x02" and self.final_stamp is None:
-                    self.node_faults.setdefault(st.name, st.message)  # a controller node's ERROR during the run
+                if st.name != "hydroexo_plant" and self.final_stamp is None:
+                    self.node_latest[st.name] = (st.level[0], st.message)
+                    if st.level == b"\x02":
+                        self.node_faults.setdefault(st.name, st.message)
         else:
             if topic == T.WRENCH:
                 self.last_sample_at = time.monotonic()
@@ -175,16 +184,27 @@ class MonitorNode(Node):
         for v in self.trust.violations():
             self.get_logger().error(f"untrusted input: {v}", throttle_duration_sec=5.0)
 
+    def recording_failed(self, why: str) -> None:
+        """The bag cannot be written: end the run now with what was recorded (the launcher recovers
+        the bag), and say why in one line."""
+        if self.finished:
+            return
+        self.ended_by = f"recording failed: {why}"
+        self.get_logger().error(self.ended_by)
+        self.exit_code = int(ExitCode.RECORDING_FAILED)
+        self.finalize(interrupted=False)
+        self.context.try_shutdown()  # the whole process stops: the run cannot be recorded
+
     def on_plant_report(self, report: Any) -> None:
         if self.plant_timing.get("final") is True:
             return  # the plant's final report is its account of the run
         self.plant_timing, self.plant_events = plant_report_from_msg(report)
         self.plant_flow_law = report.flow_law
+        if self.plant_timing["final"] and self.plant_timing["fault"] and not self.fault:
+            self.fault = self.plant_timing["fault"]
         if self.plant_timing["final"] and self.final_stamp is None:
             # the run's end when no plant truth is published (publish_truth false, or a driver
             # that reports its end this way): after the last wrench seen
-            if self.plant_timing["fault"] and not self.fault:
-                self.fault = self.plant_timing["fault"]
             self.final_stamp = self.status.last_ns or 0
             self.final_seen_at = time.monotonic()
 
@@ -209,7 +229,12 @@ class MonitorNode(Node):
             self.check_driver()
         if self.final_stamp is None or self.finished:
             return
-        if self.fault or time.monotonic() - self.final_seen_at > 0.5:
+        since = time.monotonic() - self.final_seen_at
+        if self.p["plant"] == "sim" and not self.plant_timing.get("final") and since < 3.0:
+            # our plant ends with a final report (after the last answer, or with its fault): it may
+            # still stop the run after its last sample, e.g. on a foreign publisher seen late
+            return
+        if self.fault or since > (0.1 if self.plant_timing.get("final") else 0.5):
             self.finalize(interrupted=False)
 
     def check_driver(self) -> None:
@@ -232,6 +257,21 @@ class MonitorNode(Node):
             return
         self.final_stamp, self.final_seen_at = st.last_ns, now
 
+    def _controller_fault_at_end(self) -> str:
+        """A fault the controllers still hold at the end of the run ("" if none): the motion node's
+        state at the last answered sample (or its newest diagnostics when it answered none), and the
+        intent node's newest diagnostics. Stale-data faults clear themselves when data come: not counted."""
+        answered = [ns for ns, slot in self.log.samples.items() if "controller_fault" in slot]
+        held: dict[str, str] = {}
+        if answered:
+            held["hydroexo_motion"] = self.log.samples[max(answered)]["controller_fault"]
+        for name in ("hydroexo_motion", "hydroexo_intent"):
+            level, message = self.node_latest.get(name, (0, ""))
+            if level == 2:
+                held.setdefault(name, message)
+        return "; ".join(f"{name}: {why}" for name, why in held.items()
+                         if why and "stale" not in why.split(":")[0])
+
     def finalize(self, interrupted: bool) -> None:
         if self.finished:
             return
@@ -246,16 +286,16 @@ class MonitorNode(Node):
                 "flow_law": self.plant_flow_law or plant_params.flow_law}
         trust = self.trust.seen + [f"two different messages for one stamp: {c}" for c in self.log.conflicts[:20]]
         # the motion node's state at the run's last answered sample: a fault still latched there is the run's
-        answered = [ns for ns, slot in self.log.samples.items() if "controller_fault" in slot]
-        controller_fault = self.log.samples[max(answered)]["controller_fault"] if answered else ""
-        if "stale" in controller_fault.split(":")[0]:
-            controller_fault = ""  # missing data: that fault clears itself when data come; not a latched one
+        controller_fault = self._controller_fault_at_end()
         fault = self.fault or (f"untrusted input: {trust[0]}" if trust else "") or (
             f"controller fault not cleared at the end of the run: {controller_fault}" if controller_fault else "")
         if trust:
             self.exit_code = int(ExitCode.UNTRUSTED_INPUT)
         elif controller_fault and not self.fault:
             self.exit_code = int(ExitCode.CONTROLLER_FAULT)
+        if not s["t"].size and not fault and self.exit_code == int(ExitCode.OK):
+            fault = "no complete sample: the loop never closed"
+            self.exit_code = int(ExitCode.FAILED)
         if s["t"].size:
             metrics = run_metrics(self.run.scenario, self.run.spec, s, fault or None, theta_nom,
                                   self.log.saturation_count, hydraulics)
@@ -264,7 +304,10 @@ class MonitorNode(Node):
         bag = None
         if self.recorder is not None:
             bag = {"path": self.p["record_dir"], "counts": dict(self.recorder.counts)}
-            self.recorder.close()
+            try:
+                self.recorder.close()
+            except BagError as exc:
+                bag["error"] = str(exc)
         summary = build_summary(self.run.scenario, self.run.mode, interrupted, metrics, self.plant_timing,
                                 int(s["t"].size), self.node_faults, time.monotonic() - self.t_wall0, bag)
         summary["plant"] = self.p["plant"]
@@ -275,8 +318,12 @@ class MonitorNode(Node):
         if self.ended_by:
             summary["ended_by"] = self.ended_by
         if self.p["summary_path"]:
-            write_summary(Path(self.p["summary_path"]), summary)
-            print(f"[monitor] summary written to {self.p['summary_path']}", flush=True)
+            try:
+                write_summary(Path(self.p["summary_path"]), summary)
+                print(f"[monitor] summary written to {self.p['summary_path']}", flush=True)
+            except OSError as exc:
+                self.exit_code = int(ExitCode.RECORDING_FAILED)
+                print(f"[monitor] error: could not write the summary to {self.p['summary_path']}: {exc}", flush=True)
         if self.p["status_period_s"] > 0 and s["t"].size:
             m = metrics
             print(f"[monitor] {m['label']}: stable={m['stable']} F_rms={_fmt(m['force_rms'])} "
@@ -284,7 +331,8 @@ class MonitorNode(Node):
                   + (f" fault: {self.fault}" if self.fault else ""), flush=True)
 
     def close(self) -> None:
-        self.drain()
+        if not self.finished:
+            self.drain()
         self.finalize(interrupted=self.final_stamp is None)
         self.tap.destroy_node()
 

@@ -11,7 +11,8 @@ state. ``ros2 service call /hydroexo_motion/clear_fault std_srvs/srv/Trigger`` c
 controller then re-activates on the next good sample. A watchdog also commands the safe state when
 the motion intent goes stale while measurements still arrive; that fault clears itself as soon as
 a complete, valid sample arrives again (counted as ``stale_recoveries``); after a short outage
-(``stale_reset_after_s``) the controller goes on where it stopped, after a longer one it is reset.
+(``stale_reset_after_s``) the controller goes on where it stopped; after a longer one, or a stall of
+this process as long (realtime), it restarts from the measured state (bumpless).
 """
 from __future__ import annotations
 
@@ -49,8 +50,8 @@ SCHEMA = COMMON | {
     "lockstep_intent_timeout_s": Field("float", "the same in lockstep mode [s] (wall clock)", gt=0.0, default=1.0),
     "stale_reset_after_s": Field("float", "when data come back after a stale-data fault: an outage shorter than "
                                  "this resumes the controller where it stopped (the valves were closed, its state "
-                                 "is still the machine's); a longer one resets it like a cleared fault [s] "
-                                 "(wall clock)", ge=0.0, default=0.1),
+                                 "is still the machine's); a longer one, or (realtime) a gap this long between samples, "
+                                 "restarts it from the measured state, its estimates kept [s] (wall clock)", ge=0.0, default=0.1),
 }
 _ZERO = np.zeros(3)
 _TOPICS = (T.JOINT_STATES, T.ACTUATOR_STATE, T.WRENCH, T.MOTION_INTENT)
@@ -142,7 +143,15 @@ class MotionNode(ManagedNode):
                 self.safe(ns)
             return
         if fresh:
-            self.last_js_at = time.monotonic()
+            now = time.monotonic()
+            if (self.run.mode == "realtime" and self.active and not self.latch.active and self.last_js_at is not None
+                    and now - self.last_js_at > self.p["stale_reset_after_s"]):
+                # this process stalled (SIGSTOP, swap) before its watchdog could see the data go
+                # stale: the machine moved meanwhile, restart from where it is (lockstep: it did not)
+                self._restart_at_measured_state = True
+                self.get_logger().warning(f"samples resumed after {(now - self.last_js_at) * 1e3:.0f} ms: "
+                                          "controller restarted from the measured state")
+            self.last_js_at = now
             if self.latch.active:
                 self.safe(ns)  # stale intent: safe until a complete sample shows the intent is back
             elif ns not in self.waiting:

@@ -20,6 +20,7 @@ from rclpy.executors import ExternalShutdownException
 
 from hydroexo_sim.config import ConfigError
 
+from ..exit_codes import NODES_CREATING
 from ..realtime import RT_PRIORITY_ENV, set_fifo_priority
 
 __all__ = ["run_node", "run_nodes", "hosted_nodes"]
@@ -53,6 +54,7 @@ def run_nodes(factories: Sequence[tuple[Callable[[], Any], str]], args: list[str
     a node rejected its parameters (its name is printed)."""
     rclpy.init(args=args)
     _HOSTED[:] = [name for _, name in factories]
+    print(f"{NODES_CREATING} {','.join(_HOSTED)}", flush=True)  # before: the launcher must see it first
     nodes = []
     for factory, name in factories:
         try:

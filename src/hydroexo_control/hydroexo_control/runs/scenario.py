@@ -1,6 +1,7 @@
 """Scenario files (``config/scenarios/*.yaml``): what to simulate and which controller pairs to compare."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,11 +39,12 @@ _LOAD = {"mass_kg": Field("float", "point load on the shank [kg]", ge=0.0, lt=10
                               "are continuous) [s]; 0 = present from the start", ge=0.0, le=3600.0, default=0.0)}
 _DIST = {"d1": Field("map", default={}), "d2": Field("map", default={}),
          "d31": Field("map", default={}), "d32": Field("map", default={})}
-_NOISE = {"q_rad": Field("float", "std of q [rad]", ge=0.0, default=0.0),
-          "qd_rad_per_s": Field("float", "std of encoder velocity [rad/s]", ge=0.0, default=0.0),
-          "pressure_Pa": Field("float", "std of pressures [Pa]", ge=0.0, default=0.0),
-          "force_N": Field("float", "std of F_x, F_y [N]", ge=0.0, default=0.0),
-          "torque_N_m": Field("float", "std of τ_z [N m]", ge=0.0, default=0.0),
+# upper bounds: far beyond any sensor, so that a typo (1e300) is an error, not a run of nonsense
+_NOISE = {"q_rad": Field("float", "std of q [rad]", ge=0.0, le=1.0, default=0.0),
+          "qd_rad_per_s": Field("float", "std of encoder velocity [rad/s]", ge=0.0, le=100.0, default=0.0),
+          "pressure_Pa": Field("float", "std of pressures [Pa]", ge=0.0, le=1.0e7, default=0.0),
+          "force_N": Field("float", "std of F_x, F_y [N]", ge=0.0, le=1.0e4, default=0.0),
+          "torque_N_m": Field("float", "std of τ_z [N m]", ge=0.0, le=1.0e3, default=0.0),
           "seed": Field("int", "noise seed", ge=0, default=0)}
 _PLANT = {"substeps": Field("int", "RK4 steps per control period", ge=1, le=1000, default=4)}
 
@@ -84,8 +86,8 @@ class Scenario:
     def with_duration(self, duration: float) -> Scenario:
         from dataclasses import replace
 
-        if not duration > 0:
-            raise ValueError(f"duration must be > 0 s, got {duration!r}")
+        if not (duration > 0 and math.isfinite(duration) and duration <= 3600.0):
+            raise ValueError(f"duration must be in (0, 3600] s, got {duration!r}")
         return replace(self, duration=float(duration))
 
 

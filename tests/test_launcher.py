@@ -1,0 +1,62 @@
+"""The launcher's own decisions, without ROS: which nodes are its own, and a summary that never
+contradicts the exit code."""
+import json
+import threading
+from types import SimpleNamespace
+
+import pytest
+
+from hydroexo_control import bringup
+from hydroexo_control.exit_codes import ExitCode
+
+
+class _Names:
+    """A Supervisor stand-in: the node names 'discovered' so far."""
+
+    def __init__(self, names):
+        self.names = list(names)
+        self.node = SimpleNamespace(get_node_names=lambda: list(self.names), get_name=lambda: "hydroexo_bringup",
+                                    count_services=lambda name: 1)
+
+    def spin(self, _s):
+        pass
+
+
+def _graph(created: bool):
+    g = object.__new__(bringup.Graph)
+    child = SimpleNamespace(name="hydroexo_all", nodes=["hydroexo_monitor", "hydroexo_plant"], returncode=None,
+                            created=threading.Event(), poll=lambda: None)
+    if created:
+        child.created.set()
+    g.children, g.domain_id = {"hydroexo_all": child}, "42"
+    return g
+
+
+def test_a_node_name_seen_before_the_process_began_to_create_it_is_another_graphs():
+    """Discovery of another graph can take seconds under load (1.8 s measured, beyond the 2 s check
+    at times): its nodes then looked like ours, wait_up passed, and configure reached its intent
+    (refused: exit 8, the other graph's node sent a transition)."""
+    with pytest.raises(bringup.DomainBusy, match="ROS_DOMAIN_ID=42.*seen late.*hydroexo_monitor"):
+        _graph(created=False).wait_up(5.0, _Names(["hydroexo_bringup", "hydroexo_monitor"]))
+    _graph(created=True).wait_up(5.0, _Names(["hydroexo_bringup", "hydroexo_monitor", "hydroexo_plant"]))
+
+
+def test_a_node_name_in_the_graph_twice_is_another_graphs():
+    with pytest.raises(bringup.DomainBusy, match="twice: hydroexo_plant"):
+        _graph(created=True).wait_up(5.0, _Names(["hydroexo_bringup", "hydroexo_monitor", "hydroexo_plant",
+                                                   "hydroexo_plant"]))
+
+
+@pytest.mark.parametrize("code, stable", [(ExitCode.OK, True), (ExitCode.INTERRUPTED, True),
+                                          (ExitCode.UNTRUSTED_INPUT, False), (ExitCode.PLANT_FAULT, False)])
+def test_the_summary_never_reads_stable_when_the_run_ended_on_a_fault(tmp_path, code, stable):
+    """A node may stop the run after the monitor closed its account (seen once: exit 9 with
+    stable true); the launcher's merged summary agrees with the exit code."""
+    (tmp_path / "summary.json").write_text(json.dumps({"runs": [{"label": "FARC+C2", "stable": True}],
+                                                       "wall_time_s": 1.0}))
+    graph = SimpleNamespace(children={})
+    summary = bringup._merge_summary(tmp_path, graph, {"exit_code": {"code": int(code), "name": code.name}})
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["runs"][0]["stable"] is stable and on_disk["runs"][0]["stable"] is stable
+    if not stable:
+        assert code.name in on_disk["runs"][0]["fault"]
