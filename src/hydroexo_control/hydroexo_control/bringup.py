@@ -28,7 +28,7 @@ import yaml
 
 from hydroexo_sim.config import ConfigError, config_path, load_yaml
 
-from .exit_codes import NODES_CREATING, ExitCode
+from .exit_codes import FIRST_SAMPLE, NODES_CREATING, ExitCode
 from .nodes.compose import COMPONENTS, LOOP
 from .realtime import RT_PRIORITY_ENV, CpuWakeupLatency
 
@@ -168,7 +168,7 @@ def _params_file(args, out: Path) -> Path:
     return path
 
 
-_CREATING = NODES_CREATING.encode()
+_CREATING, _FIRST_SAMPLE = NODES_CREATING.encode(), FIRST_SAMPLE.encode()
 
 
 class Child:
@@ -190,6 +190,7 @@ class Child:
         self.echo = echo
         self.log_error: str | None = None
         self.created = threading.Event()  # the process printed NODES_CREATING: its node names are its own
+        self.first_sample = threading.Event()  # the monitor printed FIRST_SAMPLE
         self._pumping = threading.Thread(target=self._pump, daemon=True)
         self._pumping.start()
 
@@ -197,6 +198,8 @@ class Child:
         for line in self.proc.stdout:
             if line.startswith(_CREATING):
                 self.created.set()
+            elif line.startswith(_FIRST_SAMPLE):
+                self.first_sample.set()
             if self.log_error is None:
                 try:
                     self.log.write(line)
@@ -611,8 +614,12 @@ def _wait_for_driver(sup: Supervisor, graph: Graph, timeout: float, stop_request
     while not stop_requested:
         graph.check_alive("the wait for the driver")
         missing = sup.missing_driver_topics()
-        if not missing:
-            print(f"[bringup] driver found after {time.monotonic() - t0:.1f} s", flush=True)
+        monitor = graph.process_of("hydroexo_monitor")
+        if not missing or (monitor is not None and monitor.first_sample.is_set()):
+            # the monitor's first sample counts too: this launcher's own discovery of the driver
+            # lagged 30 s twice while the monitor had the samples (seen under load)
+            print(f"[bringup] driver found after {time.monotonic() - t0:.1f} s"
+                  + (" (the monitor has its first sample)" if missing else ""), flush=True)
             return
         if time.monotonic() - t0 > timeout:
             seen = sorted(t for t, _ in sup.node.get_topic_names_and_types() if t.startswith("/hydroexo/"))

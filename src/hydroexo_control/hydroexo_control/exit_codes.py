@@ -1,15 +1,17 @@
 """The exit codes of every hydroexo command and node process, in one place (README lists them),
-and the line a node process prints before it creates its nodes (the launcher tells its own nodes
-from another graph's namesakes by it)."""
+and the lines a node process prints for the launcher (before it creates its nodes: the launcher
+tells its own nodes from another graph's namesakes by it; the monitor's first sample)."""
 from __future__ import annotations
 
 from enum import IntEnum
 
-__all__ = ["ExitCode", "NODES_CREATING"]
+__all__ = ["ExitCode", "NODES_CREATING", "FIRST_SAMPLE"]
 
 #: printed (then the comma-separated node names) by a node process just before it creates its
 #: nodes: a name in the graph before this line is another graph's
 NODES_CREATING = "[hydroexo] creating nodes:"
+#: printed by the monitor when the run's first sample arrives (the launcher knows a driver is there)
+FIRST_SAMPLE = "[monitor] first sample:"
 
 
 class ExitCode(IntEnum):

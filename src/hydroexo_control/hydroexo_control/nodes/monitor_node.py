@@ -26,7 +26,7 @@ from rclpy.serialization import deserialize_message
 from hydroexo_sim.config import ConfigError, Field
 
 from ..controllers import nominal_theta_q
-from ..exit_codes import ExitCode
+from ..exit_codes import FIRST_SAMPLE, ExitCode
 from ..monitor import SAMPLE_TYPES, SampleLog, StatusLine, build_summary, write_summary
 from ..recording import BagError, BagRecorder
 from ..ros import topics as T
@@ -157,9 +157,11 @@ class MonitorNode(Node):
         else:
             if topic == T.WRENCH:
                 self.last_sample_at = time.monotonic()
+                w = self._wrench(data)
                 if self.first_sample_at is None:
                     self.first_sample_at = self.last_sample_at
-                w = self._wrench(data)
+                    # the launcher waits for this line too (its own discovery of a driver can lag)
+                    print(f"{FIRST_SAMPLE} t = {T.stamp_ns(w.header) * 1e-9:.3f} s", flush=True)
                 self.status.wrench(T.stamp_ns(w.header), w.wrench.force.x, w.wrench.force.y, w.wrench.torque.z)
             elif topic == T.CONTROLLER_STATE:
                 self._states.append(data)

@@ -157,6 +157,7 @@ class PlantNode(Node):
                 self.sent.pop(next(iter(self.sent)))
         # the control loop's inputs first (the intent needs joint states and wrench), the rest after
         self.pub_js.publish(js.tobytes())
+        self.published += 1  # counted with its joint states: a shutdown may stop the rest of this call
         self.pub_wr.publish(wr.tobytes())
         self.pub_act.publish(act.tobytes())
         if self.p["publish_truth"]:  # sent once the command is in (flush_truth): not on the loop's path
@@ -166,7 +167,6 @@ class PlantNode(Node):
             c = ClockMsg()
             c.clock = T.to_stamp(ns)
             self.pub_clock.publish(c)
-        self.published += 1
 
     def flush_truth(self):
         """Publish the ground truth of the newest sample, if not done yet."""

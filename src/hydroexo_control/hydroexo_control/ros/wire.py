@@ -432,7 +432,12 @@ def subscribe(node: Any, topics: dict[str, Any], on_message: Callable[[str, Any,
                 node.get_logger().error(f"dropped an undecodable message on {topic}: {exc}",
                                         throttle_duration_sec=1.0)
                 return
-            on_message(topic, msg, data)
+            try:
+                on_message(topic, msg, data)
+            except Exception:
+                if not node.context.ok():
+                    return  # shutting down (SIGINT): a publish after the context closed, nothing lost
+                raise
 
         subs.append(node.create_subscription(msg_class, topic, callback, qos, raw=True))
     return subs
