@@ -157,10 +157,16 @@ def _cmdline(proc_dir: Path) -> str:
         return ""
 
 
+def _sigint_ignored() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def test_ctrl_c_during_start_up_ends_cleanly(tmp_path):
+    """Started as from a background shell (SIGINT ignored, inherited): a Ctrl-C right after the
+    first line used to be lost under load (the run went on to exit 0), the handler came after it."""
     out, env = tmp_path / "run", ros_env(tmp_path)
     with Procs() as procs:
-        p = procs.start(_bringup_cmd(out, "--duration", "5"), env)
+        p = procs.start(_bringup_cmd(out, "--duration", "5"), env, preexec_fn=_sigint_ignored)
         watch = LineWatcher(p)
         watch.wait_for("results in")  # the launcher's first line: it is starting
         p.send_signal(signal.SIGINT)

@@ -504,14 +504,15 @@ def _run(args, out: Path, params: Path) -> int:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_LOG_DIR", str(out / "ros_log"))
     env["PYTHONUNBUFFERED"] = "1"
-    print(f"[bringup] {params} | ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} | results in {out}/", flush=True)
-
     stop_requested = []
 
     def on_signal(signum, _frame):
         stop_requested.append(signum)
 
+    # before the first line: a Ctrl-C after it is never lost (a launcher started from a background
+    # shell inherits SIGINT ignored, and a signal before this line was dropped: seen under load)
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    print(f"[bringup] {params} | ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} | results in {out}/", flush=True)
     sup = Supervisor(env)
     others = sup.other_graph(DOMAIN_CHECK_S, stop_requested)
     if others or stop_requested:
