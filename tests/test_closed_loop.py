@@ -73,6 +73,37 @@ runs: [{label: FARC+C2, high_level: farc, low_level: c2}]
 """
 
 
+@pytest.mark.parametrize("low_level", ["c2", "c3"])
+@pytest.mark.parametrize("missed", [1, 5])
+def test_resuming_after_samples_answered_safe_is_bumpless(low_level, missed):
+    """What the motion node does when a stale-data latch answered samples with 0 V: the
+    differentiator fills the missed samples in, the observer restarts at the measured state, and
+    the intent goes on. Loaded Set3 at 2 s: the valve command stays within the run's own range.
+    Skipping even one sample without that, or resetting the differentiator or the intent,
+    gave a burst to ±10 V: any kink of q_m reaches the ARC law through ξ4 = q⃛_d."""
+    from hydroexo_control.experiments.runner import scenario_gains
+    from hydroexo_control.runs.rig import build_rig
+
+    sc = load_scenario("set3").with_duration(3.0)
+    spec = RunSpec("FARC+" + low_level.upper(), "farc", low_level)
+    rig = build_rig(sc, spec, scenario_gains(sc))
+    u = []
+    for k in range(3000):
+        meas = rig.plant.measure()
+        q_m = rig.intent.update(meas.t, meas).q_m
+        if 2000 <= k < 2000 + missed:
+            cmd_u = np.zeros(3)  # answered safe: the motion controller does not run
+        else:
+            if k == 2000 + missed:
+                rig.motion.resume(meas, q_m, missed)
+            cmd_u = rig.motion.update(meas.t, meas, q_m).u
+        u.append(cmd_u)
+        rig.plant.step(cmd_u)
+    u = np.abs(np.array(u))
+    before, after = u[1000:2000].max(), u[2000:2300].max()
+    assert after < max(2.0 * before, 1.0), (before, after)  # 1 V: a tenth of the valve range
+
+
 def test_a_plant_fault_ends_a_run_as_unstable_with_a_one_line_cause(tmp_path):
     f = tmp_path / "lively.yaml"
     f.write_text(LIVELY)

@@ -239,12 +239,14 @@ def test_a_future_stamped_sample_is_rejected_and_the_real_ones_go_on(tmp_path):
 
 def test_a_flood_of_incomplete_samples_cannot_evict_the_awaited_one(tmp_path):
     """20 000 JointStates alone at made-up stamps between the parts of a real sample: the real
-    one still completes and is answered (the flood used to push it out of the buffer)."""
+    one still completes and is answered (the flood used to push it out of the buffer). The intent
+    timeout is long: publishing the flood takes about as long as the default one, and a sample
+    whose intent comes later than that is rightly answered safe."""
     from sensor_msgs.msg import JointState
 
     from hydroexo_control.ros import topics as T
 
-    with _motion_node_and_harness(tmp_path) as run:
+    with _motion_node_and_harness(tmp_path, {"lockstep_intent_timeout_s": 60.0}) as run:
         h = run.h
         assert not h.sample(0).safe_state
         rng = np.random.default_rng(5)
@@ -273,14 +275,16 @@ def test_a_nan_sample_latches_the_safe_state_every_time(tmp_path):
 
 # ------------------------------------------------------------------------------ host stall
 def test_after_a_host_stall_the_valves_stay_in_their_normal_range(tmp_path):
-    """The realtime process stopped for 2 s (SIGSTOP), then resumed: the controllers restart from
-    the measured state, so the valve command stays in the run's range (a reset to nominal used
-    to saturate the valves at ±10 V within 50 ms)."""
+    """The realtime process stopped for 2 s (SIGSTOP), then resumed: the motion node restarts its
+    observer from the measured state and the intent goes on, so the valve command stays in the
+    run's range (a reset to nominal, or of the differentiator, saturated the valves at ±10 V).
+    FARC+C2: its command stays small all run; FARC+C1's grows over the run by itself."""
     from hydroexo_control.bag import read_bag
 
     out, env = tmp_path / "run", ros_env(tmp_path)
     with Procs() as procs:
-        p = procs.start(_bringup_cmd(out, "--mode", "realtime", "--duration", "6", "--scenario", "set3"), env)
+        p = procs.start(_bringup_cmd(out, "--mode", "realtime", "--duration", "6", "--scenario", "set3",
+                                     "--low-level", "c2"), env)
         watch = LineWatcher(p)
         watch.wait_for("[monitor] t =   1.")  # a second of normal running
         pid = next(int(d.name) for d in Path("/proc").iterdir() if d.name.isdigit() and "nodes.compose" in

@@ -62,6 +62,8 @@ class MotionController:
     ``update(t, meas, q_m)`` takes the motion intent q_m (or, in Set1, the test trajectory x_2d).
     """
 
+    MAX_FILL = 2000  # samples filled in after a gap (≈ 10 ms of CPU); a longer one is ramped over as many
+
     def __init__(self, low_level_kind: str, model: ExoModel, gains: ControllerGains):
         self.kind = low_level_kind
         self.differentiator = OutputDifferentiator.with_pole(gains.differentiator_pole, gains.dt)
@@ -72,11 +74,12 @@ class MotionController:
         self.differentiator.reset(q_m0)
         self.low_level.reset(meas)
 
-    def restart(self, meas: Measurements, q_m: npt.ArrayLike) -> None:
-        """Bumpless restart after an outage, from the measured state: the differentiator at the
-        current q_m moving at the measured rate q̇ (the intent restarts at the current pose, so
-        q_m ≈ q), the low level's observer at the measured q, q̇; adaptive estimates kept."""
-        self.differentiator.reset(q_m, meas.qd)
+    def resume(self, meas: Measurements, q_m: npt.ArrayLike, missed: int) -> None:
+        """Bumpless resume after ``missed`` samples answered without this controller (an outage,
+        a safe state): the differentiator fills them in on the line to ``q_m`` (at most
+        ``MAX_FILL`` samples), the low level restarts its observer at the measured q, q̇, its
+        adaptive estimates kept. Call before ``update`` of the sample that resumes."""
+        self.differentiator.fill(q_m, min(missed, self.MAX_FILL))
         self.low_level.restart(meas)
 
     def update(self, t: float, meas: Measurements, q_m: npt.ArrayLike) -> MotionCommand:

@@ -83,6 +83,17 @@ class OutputDifferentiator:
             self.xi[1] = np.asarray(qd_m0, dtype=float)
         self._q_prev = None
 
+    def fill(self, q_m: npt.ArrayLike, missed: int) -> None:
+        """Advance through ``missed`` samples whose q_m never arrived, on the line from the last
+        input to ``q_m`` (the next one), so that ξ stays in step with the sample clock. Skipping
+        even one sample instead leaves ξ a period behind: the kink of q_m it then sees reaches
+        ξ4 = q⃛_d, and the ARC law, as a burst to ±10 V (Set3)."""
+        if missed <= 0 or self._q_prev is None:
+            return
+        q_last, q_m = self._q_prev, np.asarray(q_m, dtype=float)
+        for j in range(1, missed + 1):
+            self.update(0.0, q_last + (j / (missed + 1)) * (q_m - q_last))
+
     def update(self, t: float, q_m: npt.ArrayLike) -> DesiredTrajectory:
         """Output ξ(t_k), then advance to t_{k+1} with the input extrapolated from q_m(t_k)."""
         q_m = np.asarray(q_m, dtype=float)

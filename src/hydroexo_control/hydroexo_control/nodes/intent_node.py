@@ -44,8 +44,8 @@ from ..runs.rig import build_intent
 from ..validation import MeasurementError, validate_measurements
 
 SCHEMA = COMMON | {
-    "stale_reset_after_s": Field("float", "when samples resume after a gap longer than this, the intent starts "
-                                 "again at the current pose (bumpless restart) [s] (wall clock)", ge=0.0, default=0.1),
+    "stale_reset_after_s": Field("float", "a gap between samples longer than this is reported "
+                                 "as a warning; the intent goes on from its state [s] (wall clock)", ge=0.0, default=0.1),
 }
 
 
@@ -133,11 +133,10 @@ class IntentNode(ManagedNode):
             self.hold(ns)
             return
         if self.active and self.run.mode == "realtime" and gap > self.p["stale_reset_after_s"]:
-            # the samples stopped for a while (host stall, driver pause): start again at the current
-            # pose, as at activation, so that the intent does not jump (bumpless restart). Lockstep,
-            # the plant waited too: nothing moved, and the run stays identical to the batch runner's
-            self.get_logger().warning(f"samples resumed after {gap * 1e3:.0f} ms: intent restarted at the current pose")
-            self.active = False
+            # the samples stopped for a while (host stall, driver pause): the intent goes on from its
+            # state (its integrals count samples, not seconds). Restarting it made q_m kink, and the
+            # differentiator's third derivative drove the ARC law to ±10 V (test_closed_loop)
+            self.get_logger().warning(f"samples resumed after {gap * 1e3:.0f} ms: intent goes on from its state")
         self.last_ns = ns
         if self.t_first is None:
             self.t_first = meas.t

@@ -84,7 +84,8 @@ class MotionNode(ManagedNode):
         self.motion = MotionController(self.run.spec.low_level, self.run.nominal, self.run.gains)
         self.active = False
         self._cmd_wire = self._state_wire = None  # CDR bytes refilled in place every sample (ros/wire.py)
-        self.last_ns: int | None = None
+        self.last_ns: int | None = None  # the newest sample this controller ran on
+        self.period_ns = round(self.run.gains.dt * 1e9)
         self.answered_ns: int | None = None  # the newest sample stamp answered (each is answered once)
         self._restart_at_measured_state = False
         self.last_js_at: float | None = None
@@ -182,6 +183,8 @@ class MotionNode(ManagedNode):
             self.latch.trip(f"rejected sample: {exc}", ns * 1e-9)
             self.safe(ns)
             return
+        # samples since the last one this controller saw: answered safe, or never complete
+        missed = 0 if self.last_ns is None else max(round((ns - self.last_ns) / self.period_ns) - 1, 0)
         self.last_ns = ns
         if self.latch.active:  # a stale-data fault, and the data are back
             self._resume_after_outage()
@@ -189,9 +192,9 @@ class MotionNode(ManagedNode):
             self.motion.reset(meas, q_m)
             self.active = True
             self.activations += 1
-        elif self._restart_at_measured_state:  # after a long outage: bumpless, from where the machine is now
-            self.motion.restart(meas, q_m)
-            self.activations += 1
+        elif missed or self._restart_at_measured_state:  # bumpless, from where the machine is now
+            self.motion.resume(meas, q_m, missed)
+            self.activations += int(self._restart_at_measured_state)  # a long outage counts as a restart
         self._restart_at_measured_state = False
         cmd = self.motion.update(meas.t, meas, q_m)
         low = self.motion.low_level
