@@ -24,13 +24,15 @@ RANKS = {
     "hydroexo_control.bag": 14,  # the bag reader; its CLI is an entry point too
     "hydroexo_control.bringup": 15, "hydroexo_control.echo": 15,
     "hydroexo_control.bench_ring": 15,
+    "hydroexo_control.campaign": 15,  # runs many experiments: above the runner, beside bringup
     "hydroexo_control.bench": 16,
 }
 
 #: third-party top-level module -> the package.xml dependency that provides it
 ROS_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml", "casadi": "python3-casadi",
             "matplotlib": "python3-matplotlib", "rclpy": "rclpy", "ament_index_python": "ament_index_python",
-            "rosbags": "python3-rosbags", "mcap": "python3-mcap"}
+            "rosbags": "python3-rosbags", "mcap": "python3-mcap",
+            "distributed": "python3-distributed", "dask": "python3-distributed", "pyarrow": "python3-pyarrow"}
 
 
 def _modules(package: str):

@@ -36,8 +36,10 @@ def test_compiled_plant_step_equals_the_vm():
         x[6:12] = rng.uniform(5e6, 4e7, 6)
         x[12:15] = rng.uniform(-2, 2, 3)
         x[15:22] = m.beta * rng.uniform(0.9, 1.1, 7)
-        head = 22 + plant_module.HydraulicEvents.SIZE  # the events accumulator starts at zero
-        x[22:head] = plant_module.HydraulicEvents.initial(x[6:9], x[9:12])
+        x[plant_module._PARAMS] = plant_module.runtime_values(m.params) * rng.uniform(0.8, 1.2, plant_module._N_RUNTIME)
+        start = plant_module._INPUT_HEAD
+        head = start + plant_module.HydraulicEvents.SIZE  # the events accumulator starts at zero
+        x[start:head] = plant_module.HydraulicEvents.initial(x[6:9], x[9:12])
         x[head:] = np.tile(np.r_[m.contact_pose(x[0:3]), np.zeros(12)], 9)
         np.testing.assert_allclose(g(x), np.asarray(f(x)).ravel(), rtol=1e-12, atol=1e-9)
 

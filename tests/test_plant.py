@@ -169,3 +169,24 @@ def test_the_steps_compiled_state_test_accepts_exactly_what_check_accepts(model)
             except PlantFault:
                 accepted = False
             assert float(physical(xs)) == float(accepted), (m, i, value)
+
+
+def test_runtime_parameters_take_effect_without_a_new_compiled_step():
+    """A study varies β_e, k_q, K, B, P_s, ... per run: they are inputs of the compiled step (one
+    compilation per geometry; a new one took ≈ 4 s per machine). From rest with the valves open,
+    the first step's pressure changes scale with β_e·k_q, and both machines share one step."""
+    from dataclasses import replace
+
+    from hydroexo_sim import plant as plant_module
+
+    base = ExoModel.default()
+    stiff = ExoModel(replace(base.params, beta_e=2.0 * base.params.beta_e, kq1=1.5 * base.params.kq1,
+                             kq2=1.5 * base.params.kq2))
+    assert plant_module._step_key(base.params) == plant_module._step_key(stiff.params)
+    changes = []
+    for model in (base, stiff):
+        plant = make_plant(model, JointSinusoid(amplitude=(0.0, 0.0, 0.0)))
+        p0 = plant.state["p1"].copy()
+        plant.step(np.array([1.0, 1.0, 1.0]) * 1e-3)  # a tiny opening: the pressures barely move the joints
+        changes.append(plant.state["p1"] - p0)
+    np.testing.assert_allclose(changes[1] / changes[0], 3.0, rtol=0.05)

@@ -32,6 +32,9 @@
   <exec_depend>python3-casadi</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
+  <!-- campaigns: Dask distributed as an engine, Parquet results -->
+  <exec_depend>python3-distributed</exec_depend>
+  <exec_depend>python3-pyarrow</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

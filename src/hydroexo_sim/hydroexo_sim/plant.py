@@ -11,8 +11,11 @@ control period, compiled into one CasADi function from :mod:`hydroexo_control.mo
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -21,6 +24,7 @@ from .interfaces import Measurements
 from .model import ExoModel
 from .model import equations as eq
 from .model.codegen import BufferedFunction, compiled
+from .model.params import ExoParams
 from .signals import Disturbance
 
 __all__ = ["HydraulicExoPlant", "HydraulicEvents", "PlantDisturbances", "PlantFault", "MeasurementNoise", "PlantTruth",
@@ -59,6 +63,12 @@ class PlantDisturbances:
     def sample(self, t: float) -> np.ndarray:
         """(12,) = [D̃1, D̃2, D̃31, D̃32] at time t."""
         return np.concatenate([self.d1(t), self.d2(t), self.d31(t), self.d32(t)])
+
+    def sample_many(self, times: np.ndarray) -> np.ndarray:
+        """(n, 12): :meth:`sample` at each of ``times`` (n,), in one vectorised evaluation."""
+        t = np.asarray(times, dtype=float)[:, None]
+        return np.hstack([np.asarray(d.offset) + np.asarray(d.amplitude) * np.sin(2 * math.pi * d.frequency_hz * t)
+                          for d in (self.d1, self.d2, self.d31, self.d32)])
 
 
 @dataclass(frozen=True)
@@ -123,21 +133,74 @@ class HydraulicEvents:
         return {name: acc[cls._INDEX[name]].copy() for name in cls.FIELDS}
 
 
-# the packed step input: x (12), u (3), β (7), then the events accumulator and the stage samples W
-_X, _U, _BETA = slice(0, 12), slice(12, 15), slice(15, 22)
-_INPUT_HEAD = 22
+#: the machine's parameters that enter the compiled step as inputs, not as constants (name, size):
+#: a study that varies them (interface stiffness, damping, valve gains, bulk modulus, pressures,
+#: relief and check valves) compiles the step once per geometry, not once per machine
+RUNTIME_PARAMS = (("K", 3), ("B", 3), ("kq1", 3), ("kq2", 3), ("beta_e", 1), ("Ps", 1), ("Pr", 1),
+                  ("P_crack", 1), ("k_relief", 1), ("k_check", 1))
+_N_RUNTIME = sum(n for _, n in RUNTIME_PARAMS)
+
+# the packed step input: x (12), u (3), β (7), the runtime parameters, then the events accumulator
+# and the stage samples W
+_X, _U, _BETA, _PARAMS = slice(0, 12), slice(12, 15), slice(15, 22), slice(22, 22 + _N_RUNTIME)
+_INPUT_HEAD = 22 + _N_RUNTIME
+
+
+def runtime_values(p: ExoParams) -> np.ndarray:
+    """The machine's :data:`RUNTIME_PARAMS`, packed (the step's _PARAMS input)."""
+    return np.concatenate([np.atleast_1d(np.asarray(getattr(p, name), dtype=float)) for name, _ in RUNTIME_PARAMS])
+
+
+class _SymbolicParams:
+    """``p`` with its runtime parameters replaced by the entries of the symbol ``P`` (so the
+    equations, which read ``p.K``, ``p.beta_e``, ..., build expressions in them)."""
+
+    def __init__(self, p: ExoParams, P: Any):
+        self._p, self._sym = p, {}
+        i = 0
+        for name, n in RUNTIME_PARAMS:
+            self._sym[name] = P[i] if n == 1 else P[i:i + n]
+            i += n
+
+    def __getattr__(self, name: str) -> Any:
+        sym = self.__dict__["_sym"]
+        return sym[name] if name in sym else getattr(self.__dict__["_p"], name)
+
+
+def _step_key(p: ExoParams) -> tuple:
+    """What the compiled step depends on: every parameter but β's and the runtime ones."""
+    skip = {name for name, _ in RUNTIME_PARAMS} | {"load_mass", "load_at"}
+    fields = dataclasses.asdict(p)
+    return tuple((k, tuple(np.ravel(v).tolist()) if isinstance(v, np.ndarray) else v)
+                 for k, v in sorted(fields.items()) if k not in skip)
 
 
 def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function:
     """[x_next (12), V1, V2, h, x_e at x_next (3), physical, events (HydraulicEvents.SIZE)]
-    = step([x (12), u (3), β (7), events, vec(W)]): ``substeps`` RK4 steps of length dt/substeps
-    with the machine's inertial parameters β (an input, so that a load can be attached mid-run);
+    = step([x (12), u (3), β (7), runtime parameters, events, vec(W)]): ``substeps`` RK4 steps of
+    length dt/substeps with the machine's inertial parameters β (an input, so that a load can be
+    attached mid-run) and its :data:`RUNTIME_PARAMS` (inputs too: one compiled step per geometry);
     ``physical`` is :func:`_physical` of x_next; ``events`` the :class:`HydraulicEvents`
     accumulator carried through the period. W (15 × (2·substeps + 1)) holds [x_h (3); D̃ (12)]
     sampled at t, t + h/2, t + h, ... (column-major). Inputs and outputs are packed: one
     conversion each per call.
     """
-    p = model.params
+    return _step_function_for(_step_key(model.params), substeps, dt)
+
+
+@lru_cache(maxsize=8)
+def _compiled_step(key: tuple, substeps: int, dt: float) -> ca.Function:
+    """The C-compiled step of one geometry (cached in the process, and on disk by its source)."""
+    return compiled(_step_function_for(key, substeps, dt).expand())
+
+
+@lru_cache(maxsize=8)
+def _step_function_for(key: tuple, substeps: int, dt: float) -> ca.Function:
+    fields = dict(key) | {name: np.zeros(n) if n > 1 else 0.0 for name, n in RUNTIME_PARAMS} | {
+        "load_mass": 0.0, "load_at": 0.0}
+    base = ExoParams(**{k: np.array(v) if isinstance(v, tuple) else v for k, v in fields.items()})
+    P = ca.SX.sym("params", _N_RUNTIME)
+    p = _SymbolicParams(base, P)
     x, u, w, beta = ca.SX.sym("x", 12), ca.SX.sym("u", 3), ca.SX.sym("w", 15), ca.SX.sym("beta", 7)
     q, qd, p1, p2 = x[0:3], x[3:6], x[6:9], x[9:12]
     x_h, d1, d2, d31, d32 = w[0:3], w[3:6], w[6:9], w[9:12], w[12:15]
@@ -147,17 +210,18 @@ def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function
     p1d, p2d = eq.chamber_pressure_rates(p, q, qd, q_in1 + d31, q_in2 + d32)
     valve = ca.vertcat(q_in1, q_in2) - check + relief  # through the servo valve's metering edges
     # the state's derivative, then the flows integrated alongside it (they do not feed back)
-    rhs = ca.Function("rhs", [x, u, w, beta], [ca.vertcat(qd, qdd, p1d, p2d), ca.vertcat(valve, relief, check)])
-    relief_open = ca.Function("relief_open", [x], [eq.relief_flow(p, x[6:12]) > 0])
-    check_open = ca.Function("check_open", [x], [eq.check_flow(p, x[6:12]) > 0])
-    if p.flow_law != "orifice":  # no relief or check valves: never open
-        relief_open = ca.Function("relief_open", [x], [ca.DM.zeros(6)])
-        check_open = ca.Function("check_open", [x], [ca.DM.zeros(6)])
+    rhs = ca.Function("rhs", [x, u, w, beta, P], [ca.vertcat(qd, qdd, p1d, p2d), ca.vertcat(valve, relief, check)])
+    relief_open = ca.Function("relief_open", [x, P], [eq.relief_flow(p, x[6:12]) > 0])
+    check_open = ca.Function("check_open", [x, P], [eq.check_flow(p, x[6:12]) > 0])
+    if base.flow_law != "orifice":  # no relief or check valves: never open
+        relief_open = ca.Function("relief_open", [x, P], [ca.DM.zeros(6)])
+        check_open = ca.Function("check_open", [x, P], [ca.DM.zeros(6)])
 
     n_ev = HydraulicEvents.SIZE
     n_w = 15 * (2 * substeps + 1)
     packed = ca.MX.sym("in", _INPUT_HEAD + n_ev + n_w)
-    X, U, B = packed[_X], packed[_U], packed[_BETA]
+    X, U, B, PR = packed[_X], packed[_U], packed[_BETA], packed[_PARAMS]
+    supply = PR[sum(n for _, n in RUNTIME_PARAMS[:5])]  # P_s
     E = packed[_INPUT_HEAD:_INPUT_HEAD + n_ev]
     W = ca.reshape(packed[_INPUT_HEAD + n_ev:], 15, 2 * substeps + 1)
     ev = {name: E[HydraulicEvents._INDEX[name]] for name in HydraulicEvents.FIELDS}
@@ -166,18 +230,18 @@ def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function
     flows = ca.MX.zeros(18)
     for k in range(substeps):
         w0, wm, w1 = W[:, 2 * k], W[:, 2 * k + 1], W[:, 2 * k + 2]
-        k1, f1 = rhs(xk, U, w0, B)
-        k2, f2 = rhs(xk + h / 2 * k1, U, wm, B)
-        k3, f3 = rhs(xk + h / 2 * k2, U, wm, B)
-        k4, f4 = rhs(xk + h * k3, U, w1, B)
-        was_relief, was_check = relief_open(xk), check_open(xk)
+        k1, f1 = rhs(xk, U, w0, B, PR)
+        k2, f2 = rhs(xk + h / 2 * k1, U, wm, B, PR)
+        k3, f3 = rhs(xk + h / 2 * k2, U, wm, B, PR)
+        k4, f4 = rhs(xk + h * k3, U, w1, B, PR)
+        was_relief, was_check = relief_open(xk, PR), check_open(xk, PR)
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         flows = flows + h / 6 * (f1 + 2 * f2 + 2 * f3 + f4)
         pk = xk[6:12]
-        is_relief, is_check = relief_open(xk), check_open(xk)
+        is_relief, is_check = relief_open(xk, PR), check_open(xk, PR)
         ev["p_max_Pa"] = ca.fmax(ev["p_max_Pa"], pk)
         ev["p_min_Pa"] = ca.fmin(ev["p_min_Pa"], pk)
-        ev["time_above_supply_s"] = ev["time_above_supply_s"] + h * (pk > p.Ps)
+        ev["time_above_supply_s"] = ev["time_above_supply_s"] + h * (pk > supply)
         ev["relief_open_s"] = ev["relief_open_s"] + h * is_relief
         ev["check_open_s"] = ev["check_open_s"] + h * is_check
         ev["relief_openings"] = ev["relief_openings"] + is_relief * (1 - was_relief)
@@ -220,7 +284,7 @@ class HydraulicExoPlant:
         self.dt, self.substeps = float(control_period), int(substeps)
         self.disturbances, self.noise = disturbances, noise
         self._quiet = all(d.is_zero for d in (disturbances.d1, disturbances.d2, disturbances.d31, disturbances.d32))
-        self._step = BufferedFunction(compiled(_rk4_step_function(model, self.substeps, self.dt).expand()))
+        self._step = BufferedFunction(_compiled_step(_step_key(model.params), self.substeps, self.dt))
         self._block, self._block_index = None, None  # precomputed human samples, _HUMAN_BLOCK steps each
         self._x_e = None
         self._offsets = np.arange(2 * self.substeps + 1) * (self.dt / (2 * self.substeps))
@@ -231,6 +295,7 @@ class HydraulicExoPlant:
         self._events = self._inputs[_INPUT_HEAD:_INPUT_HEAD + HydraulicEvents.SIZE]
         self._W = self._inputs[_INPUT_HEAD + HydraulicEvents.SIZE:].reshape(self._offsets.size, 15)
         self._inputs[_BETA] = model.beta
+        self._inputs[_PARAMS] = runtime_values(model.params)
         self.load_change: tuple[float, np.ndarray] | None = None  # (t_attach [s], β from then on)
         self._loaded_now = False
         self._rng = np.random.default_rng(noise.seed)
@@ -327,8 +392,7 @@ class HydraulicExoPlant:
         else:
             W[:, 0:3] = np.stack([np.asarray(self.human(s)) for s in self.t + self._offsets])
         if not self._quiet:
-            for j, s in enumerate(self.t + self._offsets):
-                W[j, 3:15] = self.disturbances.sample(s)
+            W[:, 3:15] = self.disturbances.sample_many(self.t + self._offsets)
         out = self._step(inputs)
         self._x = out[0:12]
         self._x_e = out[21:24]

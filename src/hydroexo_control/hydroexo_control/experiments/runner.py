@@ -52,11 +52,12 @@ class ProgressLine:
 
 
 def simulate(scenario: Scenario, spec: RunSpec, gains: ControllerGains | None = None,
-             nominal: ExoModel | None = None, progress=None) -> RunResult:
+             nominal: ExoModel | None = None, progress=None, machine: ExoModel | None = None) -> RunResult:
     """Run one controller combination of ``scenario`` for its duration; a plant fault ends the run
-    (``stable`` False in the metrics) — nothing is raised for a fault of the closed loop."""
+    (``stable`` False in the metrics) — nothing is raised for a fault of the closed loop.
+    ``nominal`` is the controllers' design model, ``machine`` the true one (default: the same)."""
     gains = gains or scenario_gains(scenario)
-    rig = build_rig(scenario, spec, gains, nominal)
+    rig = build_rig(scenario, spec, gains, nominal, machine)
     plant, intent, motion = rig.plant, rig.intent, rig.motion
     n = int(round(scenario.duration / gains.dt))
     record = RunRecord(n + 1)

@@ -38,14 +38,15 @@ class Rig:
 
 
 def build_plant(scenario: Scenario, spec: RunSpec, gains: ControllerGains,
-                nominal: ExoModel | None = None) -> HydraulicExoPlant:
-    """The true machine of one run, reset to the start state of MODEL.md §7: ``nominal`` with the
-    scenario's shank load from the start, attached at the run's attach time (only β changes, q and
-    q̇ go on), or not at all if the run opts out."""
-    nominal = nominal or ExoModel.default()
+                nominal: ExoModel | None = None, machine: ExoModel | None = None) -> HydraulicExoPlant:
+    """The true machine of one run, reset to the start state of MODEL.md §7: ``machine`` (default
+    ``nominal``: the controllers' design model is exact) with the scenario's shank load from the
+    start, attached at the run's attach time (only β changes, q and q̇ go on), or not at all if the
+    run opts out. A ``machine`` other than ``nominal`` is model error (a robustness study)."""
+    base = machine or nominal or ExoModel.default()
     attach = spec.attach_time(scenario)
-    loaded = nominal.with_shank_load(scenario.load_mass, scenario.load_at) if attach is not None else nominal
-    truth = loaded if attach == 0.0 else nominal  # a load attached later: the plant starts without it
+    loaded = base.with_shank_load(scenario.load_mass, scenario.load_at) if attach is not None else base
+    truth = loaded if attach == 0.0 else base  # a load attached later: the plant starts without it
     traj = scenario.trajectory
     plant = HydraulicExoPlant(truth, HumanMotion(traj, truth), gains.dt, scenario.substeps,
                               PlantDisturbances(**scenario.disturbances), MeasurementNoise(**scenario.noise))
@@ -81,10 +82,12 @@ def reset_controllers(intent: MotionIntentController | None, motion: MotionContr
         motion.reset(meas, q_m0)
 
 
-def build_rig(scenario: Scenario, spec: RunSpec, gains: ControllerGains, nominal: ExoModel | None = None) -> Rig:
-    """Plant (true machine) and controllers (nominal model), reset on the first measurement."""
+def build_rig(scenario: Scenario, spec: RunSpec, gains: ControllerGains, nominal: ExoModel | None = None,
+              machine: ExoModel | None = None) -> Rig:
+    """Plant (the true ``machine``, default ``nominal``) and controllers (the ``nominal`` design
+    model), reset on the first measurement."""
     nominal = nominal or ExoModel.default()
-    plant = build_plant(scenario, spec, gains, nominal)
+    plant = build_plant(scenario, spec, gains, nominal, machine)
     motion = build_motion(spec, gains, nominal)
     intent = build_intent(spec, gains, nominal)
     reset_controllers(intent, motion, plant.measure(), scenario, nominal)

@@ -9,8 +9,10 @@ from hydroexo_sim.config import ConfigError, Field, check, config_path, load_yam
 from hydroexo_sim.signals import Disturbance, JointSinusoid
 
 from ..controllers.cascade import HIGH_LEVELS, LOW_LEVELS
+from ..controllers.gains import deep_merge
 
-__all__ = ["Scenario", "RunSpec", "load_scenario", "scenario_names"]
+__all__ = ["Scenario", "RunSpec", "load_scenario", "scenario_names", "scenario_file", "scenario_data",
+           "scenario_defaults", "scenario_from_dict"]
 
 _TOP = {
     "name": Field("str", "scenario name"),
@@ -96,15 +98,43 @@ def scenario_names() -> list[str]:
     return sorted(p.stem for p in config_path("scenarios").glob("*.yaml"))
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load ``config/scenarios/<name>.yaml`` or any scenario file; errors name file, key and rule."""
+def scenario_file(name_or_path: str | Path) -> Path:
+    """``config/scenarios/<name>.yaml`` for a bare name, else the path itself."""
     path = Path(name_or_path)
     if not path.suffix:
         path = config_path("scenarios", f"{name_or_path}.yaml")
         if not path.is_file():
             raise ConfigError(path, "<file>", f"no such scenario; shipped ones: {', '.join(scenario_names())}")
-    src = str(path)
-    top = read_section(load_yaml(path), _TOP, src)
+    return path
+
+
+def scenario_defaults() -> dict:
+    """Every optional key of a scenario file with its default (what a file that omits it means)."""
+    def section(schema: dict) -> dict:
+        return {k: (list(f.default) if isinstance(f.default, tuple) else f.default)
+                for k, f in schema.items() if not f.required}
+
+    return {"description": "", "trajectory": section(JointSinusoid.SCHEMA), "shank_load": section(_LOAD),
+            "disturbances": {k: section(Disturbance.SCHEMA) for k in _DIST}, "noise": section(_NOISE),
+            "plant": section(_PLANT), "gain_overrides": {}}
+
+
+def scenario_data(name_or_path: str | Path) -> tuple[dict, str]:
+    """The scenario file's mapping over :func:`scenario_defaults` (every key present), and its
+    source name: the form a study changes values in before :func:`scenario_from_dict`."""
+    path = scenario_file(name_or_path)
+    return deep_merge(scenario_defaults(), load_yaml(path)), str(path)
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load ``config/scenarios/<name>.yaml`` or any scenario file; errors name file, key and rule."""
+    path = scenario_file(name_or_path)
+    return scenario_from_dict(load_yaml(path), str(path))
+
+
+def scenario_from_dict(data: dict, src: str = "<dict>") -> Scenario:
+    """Validate a scenario mapping (the form of a scenario file); errors name ``src``, key and rule."""
+    top = read_section(data, _TOP, src)
     traj = JointSinusoid.from_dict(top["trajectory"], src, "trajectory.")
     load = read_section(top["shank_load"], _LOAD, src, "shank_load.")
     dist_raw = read_section(top["disturbances"], _DIST, src, "disturbances.")

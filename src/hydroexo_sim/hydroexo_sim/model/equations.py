@@ -31,6 +31,12 @@ Expr = Any  # CasADi SX/MX/DM or a number (CasADi is untyped here)
 _T = ca.DM([[1, 0, 0], [1, 1, 0], [1, 1, 1]])
 
 
+
+def _v(x: Any) -> Expr:
+    """A parameter as a CasADi column: numbers become constants, symbols (a study's runtime
+    parameters, see :data:`hydroexo_sim.plant.RUNTIME_PARAMS`) stay symbols."""
+    return x if isinstance(x, (ca.SX, ca.MX)) else ca.DM(x)
+
 def link_angles(q: Expr) -> tuple[Expr, Expr, Expr]:
     """Absolute link angles φ1 = q1 + π, φ2 = φ1 + q2, φ3 = φ2 + q3 [rad] (MODEL.md §1)."""
     phi1 = q[0] + ca.pi
@@ -139,7 +145,7 @@ def valve_flows(p: ExoParams, u: Expr, p1: Expr, p2: Expr) -> tuple[Expr, Expr]:
     dynamics neglected).
     """
     dp1, dp2 = _metering_drops(p, u, p1, p2)
-    return ca.DM(p.kq1) * u * ca.sqrt(ca.fabs(dp1)), ca.DM(p.kq2) * u * ca.sqrt(ca.fabs(dp2))
+    return _v(p.kq1) * u * ca.sqrt(ca.fabs(dp1)), _v(p.kq2) * u * ca.sqrt(ca.fabs(dp2))
 
 
 def orifice_flows(p: ExoParams, u: Expr, p1: Expr, p2: Expr) -> tuple[Expr, Expr]:
@@ -150,8 +156,8 @@ def orifice_flows(p: ExoParams, u: Expr, p1: Expr, p2: Expr) -> tuple[Expr, Expr
     pumped further. Identical to :func:`valve_flows` while P_r ≤ P1, P2 ≤ P_s.
     """
     dp1, dp2 = _metering_drops(p, u, p1, p2)
-    return (ca.DM(p.kq1) * u * ca.sign(dp1) * ca.sqrt(ca.fabs(dp1)),
-            ca.DM(p.kq2) * u * ca.sign(dp2) * ca.sqrt(ca.fabs(dp2)))
+    return (_v(p.kq1) * u * ca.sign(dp1) * ca.sqrt(ca.fabs(dp1)),
+            _v(p.kq2) * u * ca.sign(dp2) * ca.sqrt(ca.fabs(dp2)))
 
 
 def relief_flow(p: ExoParams, pressure: Expr) -> Expr:
@@ -232,13 +238,13 @@ def load_flow_terms(p: ExoParams, q: Expr, u_sign_positive: Expr, p1: Expr, p2: 
     dp1, dp2 = _metering_drops(p, ca.if_else(u_sign_positive, 1, -1), p1, p2)
     s1, s2 = ca.sqrt(ca.fabs(dp1)), ca.sqrt(ca.fabs(dp2))
     qv = (A1**2 / V1 + A2**2 / V2) * h
-    Kq = ca.DM(p.kq1) * A1 / V1 * s1 + ca.DM(p.kq2) * A2 / V2 * s2
+    Kq = _v(p.kq1) * A1 / V1 * s1 + _v(p.kq2) * A2 / V2 * s2
     return qv, Kq
 
 
 def interaction_force(p: ExoParams, x_h: Expr, x_e: Expr, d1: Expr = 0) -> Expr:
     """F_hm = K (x_h − x_e) + D̃1 (3,) [N, N, N m], the first equation of (1)."""
-    return ca.DM(p.K) * (x_h - x_e) + d1
+    return _v(p.K) * (x_h - x_e) + d1
 
 
 def forward_dynamics(p: ExoParams, q: Expr, qd: Expr, p1: Expr, p2: Expr, f_hm: Expr, beta: Expr,
@@ -249,5 +255,5 @@ def forward_dynamics(p: ExoParams, q: Expr, qd: Expr, p1: Expr, p2: Expr, f_hm: 
     """
     J = ca.jacobian(contact_pose(p, q), q)
     rhs = (actuator_torque(p, q, p1, p2) + J.T @ f_hm - coriolis_matrix(p, q, qd, beta) @ qd
-           - gravity(p, q, beta) - ca.DM(p.B) * qd - d2)
+           - gravity(p, q, beta) - _v(p.B) * qd - d2)
     return ca.solve(mass_matrix(p, q, beta), rhs)
