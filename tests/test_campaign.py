@@ -257,6 +257,38 @@ def test_a_local_worker_killed_mid_run_costs_nothing(tmp_path):
     assert len(rows) == 16 and len({x["run_id"] for x in rows}) == 16 and all(r["error"] is None for r in rows)
 
 
+def test_a_pool_that_breaks_while_runs_are_submitted_loses_none(monkeypatch):
+    """A worker death seen by ``submit`` (not by a result) used to drop the task being submitted:
+    one row short after a killed worker, now and then (2 of ~6 runs of the test above)."""
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    from hydroexo_control.campaign import engines
+
+    submits = {"n": 0}
+
+    class Pool:
+        def __init__(self, *a, **kw):
+            pass
+
+        def submit(self, fn, task):
+            submits["n"] += 1
+            if submits["n"] in (3, 7):
+                raise BrokenProcessPool("a worker died")
+            fut = Future()
+            fut.set_result({"run_id": task.run_id})
+            return fut
+
+        def shutdown(self, wait=True, cancel_futures=False):
+            pass
+
+    monkeypatch.setattr(engines, "ProcessPoolExecutor", Pool)
+    tasks = build_tasks(load_campaign(DATA / "small.yaml"))
+    rows = []
+    engines.LocalEngine(2).run(tasks, rows.append)
+    assert sorted(r["run_id"] for r in rows) == sorted(t.run_id for t in tasks)
+
+
 def _children(pid: int) -> list[int]:
     out = []
     for d in Path("/proc").iterdir():

@@ -62,8 +62,8 @@ class LocalEngine:
             try:
                 while todo or inflight:
                     while todo and len(inflight) < 2 * self.workers:  # a short queue: little lost to a dead worker
-                        task = todo.pop()
-                        inflight[pool.submit(run_task, task)] = task
+                        fut = pool.submit(run_task, todo[-1])  # BrokenProcessPool here: the task stays in todo
+                        inflight[fut] = todo.pop()
                     done, _ = wait(inflight, return_when=FIRST_COMPLETED)
                     for fut in done:
                         row = fut.result()  # BrokenProcessPool if a worker died: the run stays in flight
