@@ -221,14 +221,20 @@ def test_a_killed_campaign_keeps_its_rows_and_resume_runs_only_the_rest(tmp_path
 
 
 @pytest.mark.slow
-def test_ctrl_c_stops_cleanly_with_the_finished_rows_kept(tmp_path):
+@pytest.mark.parametrize("how", ["ctrl_c", "sigterm"])
+def test_ctrl_c_or_sigterm_stops_cleanly_with_the_finished_rows_kept(tmp_path, how):
     out = tmp_path / "c"
     p = subprocess.Popen([sys.executable, "-m", "hydroexo_control.campaign", str(DATA / "slow.yaml"), "--workers", "2",
                           "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
     _wait_until(lambda: _journal_rows(out) >= 2, what="two finished runs")
-    os.killpg(p.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole process group
+    workers = [c for c in _children(p.pid) if b"spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes()]
+    if how == "ctrl_c":
+        os.killpg(p.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole process group
+    else:
+        os.kill(p.pid, signal.SIGTERM)  # kill, a batch system: the campaign process alone
     stdout, stderr = p.communicate(timeout=60)
+    assert workers and not [w for w in workers if alive(w)]  # the pool's processes are gone too
     assert p.returncode == 130, stderr
     assert "interrupted" in stderr and "Traceback" not in stderr
     summary = json.loads((out / "summary.json").read_text())

@@ -15,6 +15,7 @@ import argparse
 import datetime as dt
 import json
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -133,8 +134,17 @@ def _print_table(summary: dict) -> None:
               f"{f(kn['p50']):>19} {f(kn['p95']):>9}")
 
 
+def _interrupt(signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    # SIGTERM (kill, a batch system, a container stop) ends a campaign as Ctrl-C does: workers
+    # stopped, finished rows kept, summary written; and Ctrl-C works even when started from a
+    # script that ignores SIGINT in background jobs
+    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, _interrupt)
     if argv[:1] == ["report"]:
         return _report(argv[1:])
     args = _parse(argv)
