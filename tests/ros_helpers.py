@@ -16,7 +16,7 @@ def ros_env(tmp_path: Path) -> dict:
     env = os.environ.copy()
     # HYDROEXO_TEST_DOMAINS=first:count keeps two test runs on one machine apart (default 100:100)
     first, count = (int(x) for x in os.environ.get("HYDROEXO_TEST_DOMAINS", "100:100").split(":"))
-    if not (0 <= first and count >= 1 and first + count - 1 <= 232):  # ROS 2's domain ids are 0..232
+    if not (first >= 0 and count >= 1 and first + count - 1 <= 232):  # ROS 2's domain ids are 0..232
         raise ValueError(f"HYDROEXO_TEST_DOMAINS={first}:{count} leaves ROS 2's domain ids [0, 232]")
     env["ROS_DOMAIN_ID"] = str(first + (os.getpid() * 7 + next(_ids)) % count)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

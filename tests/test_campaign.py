@@ -263,6 +263,22 @@ def test_a_local_worker_killed_mid_run_costs_nothing(tmp_path):
     assert len(rows) == 16 and len({x["run_id"] for x in rows}) == 16 and all(r["error"] is None for r in rows)
 
 
+def test_pairs_are_compared_sample_by_sample_over_the_samples_both_ran_stable():
+    from hydroexo_control.campaign.results import compare_pairs
+
+    def row(sample, pair, fx, stable=True):
+        return {"sample_id": sample, "pair": pair, "stable": stable, "force_rms[0]": fx}
+
+    rows = [row(0, "A", 10.0), row(0, "B", 5.0), row(1, "A", 10.0), row(1, "B", 20.0),
+            row(2, "A", 10.0), row(2, "B", 1.0, stable=False), row(3, "A", 4.0), row(3, "B", 2.0)]
+    c = compare_pairs(rows, ["A", "B"])["B"]
+    assert c["against"] == "A" and c["samples"] == 3  # sample 2: B faulted
+    fx = c["metrics"]["force_rms[0]"]
+    assert fx["fraction_lower"] == pytest.approx(2 / 3)
+    assert fx["ratio"]["p50"] == pytest.approx(0.5) and fx["ratio"]["n"] == 3
+    assert compare_pairs(rows, ["A"]) == {}
+
+
 def test_a_pool_that_breaks_while_runs_are_submitted_loses_none(monkeypatch):
     """A worker death seen by ``submit`` (not by a result) used to drop the task being submitted:
     one row short after a killed worker, now and then (2 of ~6 runs of the test above)."""

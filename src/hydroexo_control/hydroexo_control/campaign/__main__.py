@@ -24,7 +24,7 @@ from typing import Any
 from hydroexo_sim.config import ConfigError
 
 from ..exit_codes import ExitCode
-from .results import ResultStore, read_rows, summarize, write_parquet
+from .results import ResultStore, compare_pairs, read_rows, summarize, write_parquet
 from .spec import CampaignSpec, load_campaign
 from .tasks import CampaignError, build_tasks, code_fingerprint
 
@@ -115,7 +115,7 @@ def finish(spec: CampaignSpec, out: Path, pairs: list[str], extra: dict) -> dict
     rows = read_rows(out)
     write_parquet(rows, out / "runs.parquet")
     summary = {"campaign": spec.name, "spec_file": spec.source, "runs": len(rows), **extra,
-               "pairs": summarize(rows, pairs)}
+               "pairs": summarize(rows, pairs), "versus_first_pair": compare_pairs(rows, pairs)}
     tmp = out / "summary.json.tmp"
     tmp.write_text(json.dumps(summary, indent=2))
     os.replace(tmp, out / "summary.json")
@@ -124,14 +124,19 @@ def finish(spec: CampaignSpec, out: Path, pairs: list[str], extra: dict) -> dict
 
 
 def _print_table(summary: dict) -> None:
+    def f(v: float | None) -> str:
+        return f"{v:.3g}" if v is not None else "-"
+
     print(f"{'pair':<18} {'stable':>9}  {'F_x RMS p50 [N]':>16} {'p95':>9}  {'knee RMS p50 [rad]':>19} {'p95':>9}")
     for pair, s in summary["pairs"].items():
         fx, kn = s["metrics"]["force_rms[0]"], s["metrics"]["track_rms[1]"]
-
-        def f(v: float | None) -> str:
-            return f"{v:.3g}" if v is not None else "-"
         print(f"{pair:<18} {s['stable']:>4}/{s['runs']:<4}  {f(fx['p50']):>16} {f(fx['p95']):>9}  "
               f"{f(kn['p50']):>19} {f(kn['p95']):>9}")
+    for pair, c in summary.get("versus_first_pair", {}).items():
+        fx = c["metrics"]["force_rms[0]"]
+        share = "-" if fx["fraction_lower"] is None else f"{100 * fx['fraction_lower']:.0f} %"
+        print(f"{pair} vs {c['against']}, same samples ({c['samples']} both stable): F_x RMS lower in {share}, "
+              f"ratio p50 {f(fx['ratio']['p50'])} [p5 {f(fx['ratio']['p5'])}, p95 {f(fx['ratio']['p95'])}]")
 
 
 def _interrupt(signum: int, _frame: Any) -> None:
@@ -170,6 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     meta = _meta(spec, len(tasks)) | {"code": code_fingerprint()}
     if not args.resume:  # the exact spec beside its results (report reads it back)
         (out / "campaign.yaml").write_text(spec.text)
+        _copy_scenario_file(spec, out)
         (out / "campaign.json").write_text(json.dumps(meta | {"created": dt.datetime.now().isoformat()}, indent=2))
     store = ResultStore(out)
     todo = [t for t in tasks if t.run_id not in store.done]
@@ -207,6 +213,18 @@ def main(argv: list[str] | None = None) -> int:
     return int(code)
 
 
+def _copy_scenario_file(spec: CampaignSpec, out: Path) -> None:
+    """A scenario file the spec names by a relative path goes beside campaign.yaml at that path:
+    the results folder holds what was run, and ``report`` finds it."""
+    import yaml
+
+    raw = (yaml.safe_load(spec.text) or {}).get("scenario")
+    if isinstance(raw, str) and Path(raw).suffix and not Path(raw).is_absolute():
+        dest = out / raw
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        dest.write_bytes(Path(spec.scenario).read_bytes())
+
+
 def _report(argv: list[str]) -> int:
     if len(argv) != 1:
         print("usage: python -m hydroexo_control.campaign report DIR", file=sys.stderr)
@@ -220,7 +238,12 @@ def _report(argv: list[str]) -> int:
         print(f"[campaign] error: {out}: not a campaign folder ({exc})", file=sys.stderr)
         return int(ExitCode.CONFIG)
     rows = read_rows(out)
-    pairs = list(dict.fromkeys(r["pair"] for r in rows))
+    try:  # the spec's order of the pairs (the first is the one the others are compared with)
+        order = list(dict.fromkeys(t.pair for t in build_tasks(spec)))
+    except CampaignError:
+        order = []
+    seen = set(r["pair"] for r in rows)
+    pairs = [p for p in order if p in seen] + [p for p in dict.fromkeys(r["pair"] for r in rows) if p not in order]
     summary = finish(spec, out, pairs, {"complete": len(rows) >= meta["runs"]})
     _print_table(summary)
     return int(ExitCode.OK)

@@ -21,7 +21,7 @@ import numpy as np
 
 from .tasks import HEAD, META
 
-__all__ = ["ResultStore", "read_rows", "write_parquet", "summarize", "SUMMARY_METRICS"]
+__all__ = ["compare_pairs", "ResultStore", "read_rows", "write_parquet", "summarize", "SUMMARY_METRICS"]
 
 #: the metrics summarised per pair (p5/p50/p95 over the stable runs), with their units
 SUMMARY_METRICS = {
@@ -188,6 +188,28 @@ def summarize(rows: list[dict], pairs: list[str]) -> dict:
             "faults": dict(sorted(faults.items(), key=lambda kv: -kv[1])),
             "metrics": {m: _percentiles([r.get(m) for r in stable]) | {"unit": u} for m, u in SUMMARY_METRICS.items()},
         }
+    return out
+
+
+def compare_pairs(rows: list[dict], pairs: list[str]) -> dict:
+    """Each pair against the first, sample by sample (the same machine, wearer and disturbance):
+    per :data:`SUMMARY_METRICS` entry, over the samples where both runs are stable, the fraction
+    where this pair's value is lower and the p5/p50/p95 of the ratio (this pair / the first)."""
+    if len(pairs) < 2:
+        return {}
+    by = {(r.get("sample_id"), r.get("pair")): r for r in rows}
+    base, out = pairs[0], {}  # type: str, dict[str, Any]
+    for pair in pairs[1:]:
+        both = [(by[(s, base)], by[(s, pair)]) for (s, p) in by if p == base and (s, pair) in by
+                and by[(s, base)].get("stable") is True and by[(s, pair)].get("stable") is True]
+        metrics: dict[str, Any] = {}
+        out[pair] = {"against": base, "samples": len(both), "metrics": metrics}
+        for m in SUMMARY_METRICS:
+            vals = [(a.get(m), b.get(m)) for a, b in both]
+            ok = [(a, b) for a, b in vals if a is not None and b is not None and math.isfinite(a) and math.isfinite(b)
+                  and a > 0]
+            metrics[m] = {"fraction_lower": (sum(b < a for a, b in ok) / len(ok)) if ok else None,
+                                       "ratio": _percentiles([b / a for a, b in ok])}
     return out
 
 
