@@ -279,6 +279,16 @@ def test_pairs_are_compared_sample_by_sample_over_the_samples_both_ran_stable():
     assert compare_pairs(rows, ["A"]) == {}
 
 
+def test_the_stable_fraction_per_bin_counts_each_run_once():
+    from hydroexo_control.campaign.figures import stable_fraction_by_bin
+
+    x = np.array([0.0, 0.1, 0.5, 0.6, 0.9, 1.0])
+    st = np.array([1, 1, 0, 1, 0, 0], dtype=float)
+    centres, frac = stable_fraction_by_bin(x, st, np.array([0.0, 0.5, 1.0]))
+    assert centres.tolist() == [0.25, 0.75]
+    assert frac.tolist() == [1.0, 0.25]  # 1.0 falls in the last bin
+
+
 def test_a_pool_that_breaks_while_runs_are_submitted_loses_none(monkeypatch):
     """A worker death seen by ``submit`` (not by a result) used to drop the task being submitted:
     one row short after a killed worker, now and then (2 of ~6 runs of the test above)."""

@@ -62,6 +62,8 @@ def write_figures(spec: CampaignSpec, rows: list[dict], pairs: list[str], folder
     plt.close(fig)
     out.append(path)
 
+    out.append(_stability_figure(plt, spec, by_pair, colors, folder))
+
     plots = list(spec.plots)
     if not plots and spec.method == "grid":
         plots = [{"x": f.name, "y": "force_rms[0]", "log_x": f.kind == "logspace", "log_y": True, "title": ""}
@@ -73,6 +75,55 @@ def write_figures(spec: CampaignSpec, rows: list[dict], pairs: list[str], folder
         if series_path is not None:
             out.append(series_path)
     return out
+
+
+def stable_fraction_by_bin(x: np.ndarray, stable: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fraction of stable runs (``stable`` 0/1) per bin of ``x`` between ``edges``; (centres, fractions)
+    with NaN for an empty bin. The last bin includes its upper edge."""
+    idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, edges.size - 2)
+    frac = np.array([stable[idx == i].mean() if np.any(idx == i) else np.nan for i in range(edges.size - 1)])
+    return 0.5 * (edges[:-1] + edges[1:]), frac
+
+
+def _stability_figure(plt: Any, spec: CampaignSpec, by_pair: dict, colors: dict, folder: Path) -> Path:
+    """The fraction of stable runs against each factor (quintiles of a random factor, each value
+    of a grid one), a line per pair: which factor takes a pair down."""
+    n = len(spec.factors)
+    cols = min(n, 4)
+    fig, axes = plt.subplots(math.ceil(n / cols), cols, figsize=(3.4 * cols, 2.6 * math.ceil(n / cols)),
+                             squeeze=False)
+    for ax, f in zip(axes.ravel(), spec.factors, strict=False):
+        key = f"factor.{f.name}"
+        for p, rows in by_pair.items():
+            x = _values(rows, key)
+            ok = np.isfinite(x)
+            if not ok.any():
+                continue
+            st = np.array([r.get("stable") is True for r in rows], dtype=float)[ok]
+            x = x[ok]
+            levels = np.unique(x)
+            if levels.size <= 12:  # a grid: each value
+                frac = np.array([st[x == v].mean() for v in levels])
+                ax.plot(levels, frac, "o-", color=colors[p], label=p, ms=3)
+            else:
+                edges = np.quantile(x, np.linspace(0, 1, 6))
+                centres, frac = stable_fraction_by_bin(x, st, edges)
+                ax.plot(centres, frac, "o-", color=colors[p], label=p, ms=3)
+        ax.set_title(f.name, fontsize=9)
+        ax.set_ylim(-0.05, 1.05)
+        if f.kind in ("log_uniform", "logspace"):
+            ax.set_xscale("log")
+        ax.grid(True, alpha=0.3)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
+    axes.ravel()[0].set_ylabel("fraction stable")
+    axes.ravel()[0].legend(fontsize=7)
+    fig.suptitle(f"campaign {spec.name}: fraction of runs that went their full length, against each factor")
+    fig.tight_layout()
+    path = folder / "stability.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _metric_against_factor(plt: Any, spec: CampaignSpec, plot: dict, by_pair: dict, colors: dict,
