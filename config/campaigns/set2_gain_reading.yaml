@@ -12,10 +12,10 @@ sampling: {method: grid}
 factors:
   - name: gamma_scale                                   # x γ(Δ1n) = (2, 15, 2): 1 = ours, 500 = literal (x, y)
     path: gains.intent.with_c2.adaptation_delta_1n_per_s2
-    scale: {logspace: [1.0, 500.0, 7]}
-  - name: k1_scale                                      # x k1 = 8: 1 = ours; literal (x 500) is 4000 1/s,
-    path: gains.intent.with_c2.k1_per_s                 # beyond the validated 1000 1/s: 100 is the nearest
-    scale: {values: [0.25, 1.0, 4.0, 100.0]}
+    scale: {values: [0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 500.0]}
+  - name: k1_scale                                      # x k1 = 8: 1 = ours; the literal reading (x 500:
+    path: gains.intent.with_c2.k1_per_s                 # 4000 1/s) is beyond the validated 1000 1/s
+    scale: {values: [0.25, 1.0, 4.0]}
   - name: stiffness_scale                               # x K = (500, 500, 50) of MODEL.md §3
     paths: [model.contact.stiffness_x_N_per_m, model.contact.stiffness_y_N_per_m, model.contact.stiffness_z_N_m_per_rad]
     scale: {values: [0.5, 1.0, 2.0]}
