@@ -165,11 +165,19 @@ def _metric_against_factor(plt: Any, spec: CampaignSpec, plot: dict, by_pair: di
 
 def _series_figure(plt: Any, spec: CampaignSpec, rows: list[dict], pairs: list[str], folder: Path) -> Path | None:
     """Δ̂1n (θ̂_F[3:6]) against x_h over time, one panel per pair and axis, a line per value of the
-    first factor (the others at their first values): does the high level learn the motion?"""
+    first factor (the others at the nominal, scale 1, where their grid has it, else their first
+    value): does the high level learn the motion?"""
     if not {"theta_f", "x_h"} <= set(spec.series_fields):
         return None
     first = spec.factors[0]
-    others = {f"factor.{f.name}": (f.grid_values()[0] if f.is_grid else None) for f in spec.factors[1:]}
+
+    def held(f: Any) -> float | None:
+        if not f.is_grid:
+            return None
+        grid = f.grid_values()
+        return 1.0 if f.apply == "scale" and any(math.isclose(v, 1.0) for v in grid) else grid[0]
+
+    others = {f"factor.{f.name}": held(f) for f in spec.factors[1:]}
     chosen = [r for r in rows if all(v is None or math.isclose(r.get(k, math.nan), v) for k, v in others.items())]
     values = sorted({r[f"factor.{first.name}"] for r in chosen})
     if not values:
@@ -198,7 +206,9 @@ def _series_figure(plt: Any, spec: CampaignSpec, rows: list[dict], pairs: list[s
                 ax.set_title(pair)
         axes[-1, j].set_xlabel("t [s]")
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle(f"campaign {spec.name}: the high level's estimate Δ̂1n against the human's motion x_h")
+    at = ", ".join(f"{k.removeprefix('factor.')} = {v:g}" for k, v in others.items() if v is not None)
+    fig.suptitle(f"campaign {spec.name}: the high level's estimate Δ̂1n against the human's motion x_h"
+                 + (f" ({at})" if at else ""))
     fig.tight_layout()
     path = folder / "delta_1n_vs_x_h.png"
     fig.savefig(path, dpi=110)
