@@ -4,7 +4,8 @@ each joint a valve-driven velocity with a lag, τ q̈ + q̇ = G·u, constant cha
 interaction force. It meets the driver contract (docs/hardware_contract.md: topics, types, units,
 stamps). Lockstep (default): publish sample k, wait for the ValveCommand stamped like it,
 integrate, go on. ``--realtime``: publish a sample every 1 ms of its own clock, stamped with that
-clock, and apply the newest command (zero-order hold). Prints one JSON line with what happened,
+clock, and apply the newest command (zero-order hold), or 0 V once it is older than STALE_S, as
+the contract asks of a driver. Prints one JSON line with what happened,
 then exits. Usage: standin_driver.py N [--realtime] [-v]
 """
 import json
@@ -21,6 +22,7 @@ from hydroexo_control.ros import topics as T
 
 N = int(sys.argv[1]) if len(sys.argv) > 1 else 300
 DT_NS, GAIN, TAU = 1_000_000, 3.0, 0.05  # rad/s per V (about the real valves), velocity lag [s]
+STALE_S = 0.005  # realtime: a command older than this is not applied (valves closed), as the simulator does
 
 
 def main():
@@ -30,8 +32,13 @@ def main():
     got = {}
     pubs = [node.create_publisher(t, n, T.QOS) for t, n in
             ((JointState, T.JOINT_STATES), (ActuatorState, T.ACTUATOR_STATE), (WrenchStamped, T.WRENCH))]
-    sub = node.create_subscription(ValveCommand, T.VALVE_COMMAND,
-                                   lambda m: got.__setitem__(T.stamp_ns(m.header), np.array(m.u)), T.QOS)
+    arrived = {"at": None}
+
+    def on_command(m):
+        got[T.stamp_ns(m.header)] = np.array(m.u)
+        arrived["at"] = time.monotonic()
+
+    sub = node.create_subscription(ValveCommand, T.VALVE_COMMAND, on_command, T.QOS)
 
     def connected() -> bool:
         """Every link of the graph is matched: intent and motion read joint states and wrench, the
@@ -71,8 +78,8 @@ def main():
                 rclpy.spin_once(node, timeout_sec=max(0.0, min(left, 0.0005)))
                 if left <= 0:
                     break
-            if got:
-                u = got[max(got)]
+            fresh = arrived["at"] is not None and time.monotonic() - arrived["at"] <= STALE_S
+            u = got[max(got)] if got and fresh else np.zeros(3)
         else:
             t_wait = time.monotonic()
             while ns not in got:

@@ -151,8 +151,9 @@ def test_interrupt_ends_cleanly(env, publisher, sig):
     try:
         _Lines(proc.stdout).wait_for("---", timeout=60)  # it is spinning and printing
         proc.send_signal(sig)
-        assert proc.wait(timeout=30) == 0
-        assert "Traceback" not in proc.stderr.read()
+        code = proc.wait(timeout=30)
+        err = proc.stderr.read()
+        assert code == 0 and "Traceback" not in err, (code, err[-2000:])
     finally:
         if proc.poll() is None:
             proc.kill()

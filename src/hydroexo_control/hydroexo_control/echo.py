@@ -245,7 +245,12 @@ def _main(argv) -> int:
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and (count == 0 or received[0] < count):
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except Exception:
+                if rclpy.ok():
+                    raise
+                return 0  # Ctrl-C shut the context down while spinning: rclpy may raise other than ExternalShutdown
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
