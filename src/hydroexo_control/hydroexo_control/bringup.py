@@ -316,7 +316,13 @@ class Graph:
                     raise GraphError(f"node {name}: {exc}") from None
                 if not ok:
                     c = self.process_of(name)
-                    why = next((line for line in reversed(c.tail(40).splitlines()) if "refused" in line), "") if c else ""
+                    # the node logs its reason before it answers, but its log reaches us through a pipe
+                    # read by another thread: give that line a moment (it lagged under load)
+                    why, deadline = "", time.monotonic() + 3.0
+                    while c is not None and not why and time.monotonic() < deadline:
+                        why = next((line for line in reversed(c.tail(40).splitlines()) if "refused" in line), "")
+                        if not why:
+                            sup.spin(0.05)
                     raise TransitionError(f"node {name} refused to {transition}" + (f": {why}" if why else "")
                                           + (f"; log {c.log_path}" if c else ""))
 
