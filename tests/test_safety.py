@@ -345,7 +345,9 @@ def test_a_killed_node_stops_the_graph_and_the_bag_keeps_what_was_recorded(tmp_p
         assert summary["bag"]["recovered"] is False
         assert counts["/hydroexo/joint_states"] == samples  # every sample the plant published
         intents = _published((out / "logs" / "hydroexo_intent.log").read_text(), "motion intents")
-        assert counts["/hydroexo/motion_intent"] == intents
+        # every intent it reported is in the bag; its count is logged as it shuts down, and the
+        # SIGINT that stops it can land between a publish and the count (seen once: 257 vs 256)
+        assert intents <= counts["/hydroexo/motion_intent"] <= intents + 1
 
 
 def test_a_plant_fault_ends_the_run_with_its_cause(tmp_path):
