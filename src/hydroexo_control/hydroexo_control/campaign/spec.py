@@ -20,7 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from hydroexo_sim.config import ConfigError, Field, check, config_path, load_yaml, read_section
+from hydroexo_sim.config import ConfigError, Field, check, load_yaml, read_section
+
+from ..runs.scenario import shipped_file, shipped_names
 
 __all__ = ["Factor", "CampaignSpec", "load_campaign", "campaign_names", "TARGETS", "parse_path"]
 
@@ -236,16 +238,12 @@ class CampaignSpec:
 
 
 def campaign_names() -> list[str]:
-    return sorted(p.stem for p in config_path("campaigns").glob("*.yaml"))
+    return shipped_names("campaigns")
 
 
 def load_campaign(name_or_path: str | Path) -> CampaignSpec:
     """Load ``config/campaigns/<name>.yaml`` or any campaign file; errors name file, key and rule."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = config_path("campaigns", f"{name_or_path}.yaml")
-        if not path.is_file():
-            raise ConfigError(path, "<file>", f"no such campaign; shipped ones: {', '.join(campaign_names())}")
+    path = shipped_file("campaigns", name_or_path, "campaign")
     src = str(path)
     raw = load_yaml(path)
     top = read_section(raw, _TOP, src)

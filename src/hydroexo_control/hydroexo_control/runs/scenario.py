@@ -93,19 +93,30 @@ class Scenario:
         return replace(self, duration=float(duration))
 
 
+def shipped_names(folder: str) -> list[str]:
+    """Names of the files shipped in ``config/<folder>``."""
+    return sorted(p.stem for p in config_path(folder).glob("*.yaml"))
+
+
+def shipped_file(folder: str, name_or_path: str | Path, what: str) -> Path:
+    """``config/<folder>/<name>.yaml`` for a bare name (ConfigError naming the shipped ones if
+    absent), else the path itself."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = config_path(folder, f"{name_or_path}.yaml")
+        if not path.is_file():
+            raise ConfigError(path, "<file>", f"no such {what}; shipped ones: {', '.join(shipped_names(folder))}")
+    return path
+
+
 def scenario_names() -> list[str]:
     """Names of the scenario files shipped in ``config/scenarios``."""
-    return sorted(p.stem for p in config_path("scenarios").glob("*.yaml"))
+    return shipped_names("scenarios")
 
 
 def scenario_file(name_or_path: str | Path) -> Path:
     """``config/scenarios/<name>.yaml`` for a bare name, else the path itself."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = config_path("scenarios", f"{name_or_path}.yaml")
-        if not path.is_file():
-            raise ConfigError(path, "<file>", f"no such scenario; shipped ones: {', '.join(scenario_names())}")
-    return path
+    return shipped_file("scenarios", name_or_path, "scenario")
 
 
 def scenario_defaults() -> dict:
