@@ -6,7 +6,7 @@ It listens to the plant's joint states and, for the first N samples it sees (def
   malformed       a JointState with two positions, stamped like the sample
   shadow          the sample's JointState with q + 0.05 rad, same stamp (a second 'plant')
   forge_command   a ValveCommand of 5 V stamped like the sample (racing the motion node)
-It prints "hostile ready" once subscribed and "hostile done K" after K messages, then keeps
+It prints "hostile ready" once subscribed and matched to every reader and "hostile done K" after K messages, then keeps
 running (its publishers stay in the graph) until SIGINT.
 """
 import sys
@@ -47,7 +47,16 @@ def main() -> int:
             print(f"hostile done {n}", flush=True)
 
     sub = node.create_subscription(JointState, T.JOINT_STATES, on_sample, T.QOS_RECORD)
-    while rclpy.ok() and sub.get_publisher_count() < 1:
+
+    def matched() -> bool:
+        # a message sent before discovery has matched a reader is lost for it (volatile): under load
+        # the first malformed ones used to reach only some nodes. Wait for the plant, and for our
+        # publishers to reach every reader the graph shows on their topics (our own included).
+        return (sub.get_publisher_count() >= 1
+                and js_pub.get_subscription_count() >= node.count_subscribers(T.JOINT_STATES)
+                and cmd_pub.get_subscription_count() >= node.count_subscribers(T.VALVE_COMMAND))
+
+    while rclpy.ok() and not matched():
         rclpy.spin_once(node, timeout_sec=0.05)
     print("hostile ready", flush=True)
     try:

@@ -238,10 +238,13 @@ def test_a_future_stamped_sample_is_rejected_and_the_real_ones_go_on(tmp_path):
 
 
 def test_a_flood_of_incomplete_samples_cannot_evict_the_awaited_one(tmp_path):
-    """20 000 JointStates alone at made-up stamps between the parts of a real sample: the real
-    one still completes and is answered (the flood used to push it out of the buffer). The intent
-    timeout is long: publishing the flood takes about as long as the default one, and a sample
-    whose intent comes later than that is rightly answered safe."""
+    """2 000 JointStates alone at made-up stamps (40 times the 50 pending stamps the node keeps)
+    arrive while a real sample waits for its joint states: the real one still completes and is
+    answered (the flood used to push it, the oldest stamp, out of the buffer). Its other parts go
+    first and its joint states last, so the middleware's own queue (depth 10) can drop flood
+    messages when the node is starved, never a part of the real sample. The intent timeout is
+    long: under load the flood takes longer than the default one to publish, and a sample whose
+    intent comes later than that is rightly answered safe."""
     from sensor_msgs.msg import JointState
 
     from hydroexo_control.ros import topics as T
@@ -252,12 +255,11 @@ def test_a_flood_of_incomplete_samples_cannot_evict_the_awaited_one(tmp_path):
         rng = np.random.default_rng(5)
         js = JointState(name=["ankle", "knee", "hip"], position=[-2.2, 0.3, -0.2], velocity=[0.0] * 3,
                         effort=[0.0] * 3)
-        # the real sample 1: joint states first, the rest after the flood
-        h.sample(1, wait=False, only=(T.JOINT_STATES,))
-        for s in rng.integers(2_000_000, 10**10, 20_000):
+        h.sample(1, wait=False, only=(T.ACTUATOR_STATE, T.WRENCH, T.MOTION_INTENT))
+        for s in rng.integers(2_000_000, 10**9, 2_000):  # all within the 1 s future tolerance
             js.header.stamp = T.to_stamp(int(s))
             h.pubs[T.JOINT_STATES].publish(js)
-        c = h.sample(1, only=(T.ACTUATOR_STATE, T.WRENCH, T.MOTION_INTENT))
+        c = h.sample(1, only=(T.JOINT_STATES,))
         assert not c.safe_state
 
 

@@ -59,3 +59,19 @@ def test_joints_are_recorded_by_name_whatever_order_the_driver_sends():
     log.add(T.JOINT_STATES, _js(0, ["hip", "knee", "ankle"], [3.0, 2.0, 1.0]))
     log.ingest()
     np.testing.assert_array_equal(log.samples[0]["q"], [1.0, 2.0, 3.0])
+
+
+def test_an_untrusted_input_the_plant_stopped_on_is_in_the_verdict_even_if_the_monitor_missed_it():
+    """Under load the plant stopped a run on a foreign joint-state publisher before the monitor's
+    periodic check saw it: the summary said trust ok while the run's fault was untrusted input."""
+    from hydroexo_control.monitor import trust_violations
+
+    cause = "/hydroexo/joint_states is published by hostile_publisher (only hydroexo_plant may)"
+    verdict = trust_violations([], [], f"untrusted input: {cause}", {"hydroexo_motion": "rejected sample: NaN"})
+    assert verdict == [f"hydroexo_plant: untrusted input: {cause}"]
+    # found by the monitor too: one line, not two; other faults are not trust violations
+    assert trust_violations([cause], [], f"untrusted input: {cause}", {}) == [cause]
+    assert trust_violations([], [], "dead point reached", {"hydroexo_motion": "rejected sample: NaN"}) == []
+    motion = "untrusted input: /hydroexo/valve_command has 2 publishers"
+    assert trust_violations([], ["c"], "", {"hydroexo_motion": motion}) == [
+        "two different messages for one stamp: c", f"hydroexo_motion: {motion}"]

@@ -57,7 +57,10 @@ class Harness:
     def matched(self) -> bool:
         """Discovery is complete both ways: the motion node reads every topic this harness publishes
         and this harness reads the motion node's commands (reliable QoS then delivers every sample)."""
-        return all(p.get_subscription_count() >= 1 for p in self.pubs.values()) and self.sub_cmd.get_publisher_count() >= 1
+        # joint states: our own listener matches at once, so wait for a second reader (the motion
+        # node); counting ours as enough lost sample 0 under load (its joint states went unread)
+        return (all(p.get_subscription_count() >= (2 if t == T.JOINT_STATES else 1) for t, p in self.pubs.items())
+                and self.sub_cmd.get_publisher_count() >= 1)
 
     def spin_until(self, cond, timeout=30.0, what=None):
         """Spin until ``cond()``; after ``timeout`` s fail, saying ``what()`` (what was seen) if given."""

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["build_summary", "write_summary", "finite"]
+__all__ = ["build_summary", "trust_violations", "write_summary", "finite"]
 
 
 def build_summary(scenario, mode: str, interrupted: bool, metrics: dict, timing: dict, samples: int,
@@ -20,6 +20,21 @@ def build_summary(scenario, mode: str, interrupted: bool, metrics: dict, timing:
                            "node_faults": node_faults, "wall_time_s": wall_time_s}
     if bag is not None:
         out["bag"] = bag
+    return out
+
+
+def trust_violations(seen: list[str], conflicts: list, plant_fault: str, node_faults: dict[str, str]) -> list[str]:
+    """Everything that made the run's input untrusted, one line each: the monitor's own findings
+    (``seen``: foreign publishers; ``conflicts``: two different messages for one stamp, first 20),
+    then what the plant (``plant_fault``) or a controller node (``node_faults``) refused as
+    untrusted input and the monitor had not found itself. The plant may stop the run on a foreign
+    publisher before the monitor's periodic check has seen it: the verdict must still say so."""
+    out = list(seen) + [f"two different messages for one stamp: {c}" for c in conflicts[:20]]
+    reported = ([("hydroexo_plant", plant_fault)] if plant_fault else []) + list(node_faults.items())
+    for who, why in reported:
+        cause = why.removeprefix("untrusted input: ")
+        if cause != why and cause not in out:
+            out.append(f"{who}: {why}")
     return out
 
 

@@ -27,7 +27,7 @@ from hydroexo_sim.config import ConfigError, Field
 
 from ..controllers import nominal_theta_q
 from ..exit_codes import FIRST_SAMPLE, ExitCode
-from ..monitor import SAMPLE_TYPES, SampleLog, StatusLine, build_summary, write_summary
+from ..monitor import SAMPLE_TYPES, SampleLog, StatusLine, build_summary, trust_violations, write_summary
 from ..recording import BagError, BagRecorder
 from ..ros import topics as T
 from ..ros.conversions import plant_report_from_msg
@@ -286,7 +286,7 @@ class MonitorNode(Node):
             plant_params = self.run.nominal.params  # the machine's constants; flow law as the plant reported it
             hydraulics = hydraulics_metrics(self.plant_events, plant_params) | {
                 "flow_law": self.plant_flow_law or plant_params.flow_law}
-        trust = self.trust.seen + [f"two different messages for one stamp: {c}" for c in self.log.conflicts[:20]]
+        trust = trust_violations(self.trust.seen, self.log.conflicts, self.fault, self.node_faults)
         # the motion node's state at the run's last answered sample: a fault still latched there is the run's
         controller_fault = self._controller_fault_at_end()
         fault = self.fault or (f"untrusted input: {trust[0]}" if trust else "") or (
