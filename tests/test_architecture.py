@@ -18,11 +18,13 @@ RANKS = {
     "hydroexo_sim.plant": 2,
     "hydroexo_control.controllers": 10, "hydroexo_control.validation": 10, "hydroexo_control.exit_codes": 10,
     "hydroexo_control.runs": 11, "hydroexo_control.recording": 11, "hydroexo_control.realtime": 11,
+    "hydroexo_control.visual": 11,  # URDF and scene geometry from the model (no ROS)
     "hydroexo_control.ros": 12,
     "hydroexo_control.monitor": 13,  # the monitor node's concerns (samples, status, summary)
     "hydroexo_control.nodes": 14, "hydroexo_control.experiments": 14,
     "hydroexo_control.bag": 14,  # the bag reader; its CLI is an entry point too
-    "hydroexo_control.bringup": 15, "hydroexo_control.echo": 15,
+    "hydroexo_control.bringup": 15, "hydroexo_control.echo": 15, "hydroexo_control.urdf": 15,
+    "hydroexo_control.foxglove_layout": 15,
     "hydroexo_control.bench_ring": 15,
     "hydroexo_control.campaign": 15,  # runs many experiments: above the runner, beside bringup
     "hydroexo_control.bench": 16,
@@ -32,7 +34,8 @@ RANKS = {
 ROS_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml", "casadi": "python3-casadi",
             "matplotlib": "python3-matplotlib", "rclpy": "rclpy", "ament_index_python": "ament_index_python",
             "rosbags": "python3-rosbags", "mcap": "python3-mcap",
-            "distributed": "python3-distributed", "dask": "python3-distributed", "pyarrow": "python3-pyarrow"}
+            "distributed": "python3-distributed", "dask": "python3-distributed", "pyarrow": "python3-pyarrow",
+            "foxglove": "python3-foxglove-sdk"}
 
 
 def _modules(package: str):

@@ -25,3 +25,5 @@ hydroexo_monitor:
     record_dir: ""            # the launcher sets OUT/bag
     summary_path: ""          # the launcher sets OUT/summary.json
     status_period_s: 1.0
+    marker_rate_hz: 30.0      # the 3-D view (/hydroexo/markers, /robot_description, /tf in the bag); 0 = off
+    foxglove_port: -1         # -1 = no live Foxglove server (bringup --foxglove [PORT] sets it)

@@ -113,6 +113,9 @@ def _parse(argv):
                     help="processes: all nodes in one (single), plant | intent+motion | monitor (composed), "
                          f"one per node (separate); default {DEFAULT_LAYOUT}")
     ap.add_argument("--quiet", action="store_true", help="no live status line")
+    ap.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                    help="serve the run live to Foxglove (WebSocket on 127.0.0.1:PORT, default 8765; 0 = any "
+                         "free port): the 3-D scene and every topic; open docs/foxglove/hydroexo.json as layout")
     ap.add_argument("--plant", choices=("sim", "external"), default="sim",
                     help="sim: start the simulator (default); external: start the controllers and the monitor and "
                          "wait for a hardware driver that meets docs/hardware_contract.md")
@@ -161,6 +164,8 @@ def _params_file(args, out: Path) -> Path:
     if args.quiet:
         mon["status_period_s"] = 0.0
     mon["plant"] = args.plant
+    if args.foxglove is not None:
+        mon["foxglove_port"] = args.foxglove
     if args.plant == "external" and common.get("trusted_plant", "hydroexo_plant") == "hydroexo_plant":
         common["trusted_plant"] = ""  # a driver: one publisher of any name (unless --params names it)
     path = out / "params.yaml"
@@ -479,6 +484,8 @@ def _main(argv=None) -> int:
             if not 0 <= args.domain_id <= 232:
                 raise ValueError(f"--domain-id must be in [0, 232], got {args.domain_id}")
             os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
+        if args.foxglove is not None and not 0 <= args.foxglove <= 65535:
+            raise ValueError(f"--foxglove must be a TCP port in [0, 65535], got {args.foxglove}")
         domain = os.environ.get("ROS_DOMAIN_ID", "0")
         if not domain.isdigit() or not 0 <= int(domain) <= 232:
             raise ValueError(f"ROS_DOMAIN_ID={domain!r} is not a domain id (an integer in [0, 232])")

@@ -22,15 +22,19 @@ from hydroexo_msgs.msg import ControllerState, PlantReport
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
 from hydroexo_sim.config import ConfigError, Field
 
 from ..controllers import nominal_theta_q
 from ..exit_codes import FIRST_SAMPLE, ExitCode
 from ..monitor import SAMPLE_TYPES, SampleLog, StatusLine, build_summary, trust_violations, write_summary
-from ..recording import BagError, BagRecorder
+from ..monitor.view import VIEW_TOPICS, FoxgloveStream, LiveView
+from ..recording import BagError, BagRecorder, make_typestore
 from ..ros import topics as T
 from ..ros.conversions import plant_report_from_msg
+from ..ros.markers import ViewScales
 from ..ros.params import COMMON, declare_node_parameters
 from ..ros.run_config import resolve_run
 from ..ros.runtime import hosted_nodes, run_node
@@ -50,6 +54,18 @@ SCHEMA = COMMON | {
     "plant": Field("str", "sim: the simulator ends the run; external: a hardware driver, and the monitor ends "
                    "the run after duration_s of samples or when the driver stops publishing",
                    choices=("sim", "external"), default="sim"),
+    "marker_rate_hz": Field("float", "3-D view: markers on /hydroexo/markers and frame transforms in the bag, "
+                            "drawn from the newest sample this often [Hz] (wall clock); 0 = no view", ge=0.0,
+                            le=100.0, default=30.0),
+    "marker_force_scale_m_per_N": Field("float", "3-D view: length of the interaction-force arrow per newton "
+                                        "[m/N]", gt=0.0, le=1.0, default=0.01),
+    "marker_torque_scale_m_per_N_m": Field("float", "3-D view: length of the torque arrow (along z) per "
+                                           "newton metre [m/(N m)]", gt=0.0, le=1.0, default=0.02),
+    "foxglove_port": Field("int", "serve the run live to Foxglove over its WebSocket protocol on this TCP port "
+                           "of 127.0.0.1; 0 = any free port (logged), -1 = no server", ge=-1, le=65535,
+                           default=-1),
+    "foxglove_rate_hz": Field("float", "Foxglove stream: at most this many messages per second of each loop "
+                              "topic [Hz] (the bag keeps every one)", gt=0.0, le=1000.0, default=50.0),
     "driver_timeout_s": Field("float", "external: the driver has stopped when no sample came for this long [s] "
                               "(wall clock)", gt=0.0, le=60.0, default=1.0),
 }
@@ -83,9 +99,10 @@ class MonitorNode(Node):
         self.plant_events: dict[str, Any] | None = None  # the hydraulic events of the plant's newest report
         self.plant_flow_law = ""
         self.recorder = None
+        view_on = self.p["marker_rate_hz"] > 0
         if self.p["record_dir"]:
             try:
-                self.recorder = BagRecorder(Path(self.p["record_dir"]), T.TOPICS)
+                self.recorder = BagRecorder(Path(self.p["record_dir"]), T.TOPICS | (VIEW_TOPICS if view_on else {}))
             except (OSError, BagError) as exc:  # a full disk, a read-only folder: nothing starts
                 raise ConfigError(self.p["record_dir"], "<bag>", f"cannot record there: {exc}") from None
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -102,6 +119,10 @@ class MonitorNode(Node):
         if self.p["status_period_s"] > 0:
             self.create_timer(self.p["status_period_s"], self.print_status, clock=self.wall)
         self.create_timer(0.2, self.check_final, clock=self.wall)
+        self.stream: FoxgloveStream | None = None
+        self.view: LiveView | None = None
+        if view_on or self.p["foxglove_port"] >= 0:
+            self._start_view(view_on)
         # trust on the wire: who publishes the loop's topics, and one publisher per topic
         loop = expected_publishers(self.p)
         if self.p["plant"] == "sim":
@@ -109,6 +130,42 @@ class MonitorNode(Node):
         self.trust = PublisherCheck(self.tap, loop)
         self._sequence: dict[str, int] = {}  # topic -> the newest publication sequence number taken
         self.create_timer(0.25, self.check_trust, clock=self.wall)
+
+    # ------------------------------------------------------------------ view
+    def _start_view(self, markers: bool) -> None:
+        """The 3-D view (markers, transforms, robot description) and the Foxglove server, if asked."""
+        typestore = make_typestore()
+        if self.p["foxglove_port"] >= 0:
+            topics = T.TOPICS | (VIEW_TOPICS if markers else {})
+            try:
+                self.stream = FoxgloveStream(self.p["foxglove_port"], typestore, topics, self.p["foxglove_rate_hz"])
+            except Exception as exc:  # noqa: BLE001 — e.g. the port is taken: say so, run without it
+                raise ConfigError("foxglove_port", str(self.p["foxglove_port"]),
+                                  f"cannot serve Foxglove there: {exc}") from None
+            print(f"[monitor] foxglove: ws://127.0.0.1:{self.stream.port}", flush=True)
+        if not markers:
+            return
+        pub_markers = self.create_publisher(MarkerArray, T.MARKERS, T.QOS_RECORD)
+        pub_description = self.create_publisher(String, T.ROBOT_DESCRIPTION, T.QOS_LATCHED)
+        scales = ViewScales(self.p["marker_force_scale_m_per_N"], self.p["marker_torque_scale_m_per_N_m"])
+        self.view = LiveView(self.run.nominal, typestore, scales, publish=pub_markers.publish,
+                             record=self._record if self.recorder is not None else None, stream=self.stream)
+        pub_description.publish(self.view.robot_description)
+        self.view.start(self.get_clock().now().nanoseconds)
+        self.create_timer(1.0 / self.p["marker_rate_hz"], self.draw, clock=self.wall)
+
+    def _record(self, topic: str, data: bytes, t_ns: int) -> None:
+        if self.finished or self.recorder is None:
+            return
+        try:
+            self.recorder.write(topic, data, t_ns)
+        except BagError as exc:
+            self.recording_failed(str(exc))
+
+    def draw(self) -> None:
+        if self.view is not None and not self.finished:
+            now = self.get_clock().now()
+            self.view.tick(now.to_msg(), now.nanoseconds)
 
     # ------------------------------------------------------------------ data
     def drain(self) -> None:
@@ -146,6 +203,10 @@ class MonitorNode(Node):
             except BagError as exc:  # e.g. the disk is full: stop the run cleanly, keep what was written
                 self.recording_failed(str(exc))
                 return
+        if self.view is not None:
+            self.view.note(topic, data)
+        if self.stream is not None:
+            self.stream.log(topic, data, recv_ns)
         if topic == T.PLANT_REPORT:
             self.on_plant_report(deserialize_message(data, PlantReport))
         elif topic == T.DIAGNOSTICS:
@@ -313,6 +374,9 @@ class MonitorNode(Node):
         summary = build_summary(self.run.scenario, self.run.mode, interrupted, metrics, self.plant_timing,
                                 int(s["t"].size), self.node_faults, time.monotonic() - self.t_wall0, bag)
         summary["plant"] = self.p["plant"]
+        summary["view"] = {"frames": self.view.frames if self.view else 0,
+                           "foxglove": {"port": self.stream.port, "messages_sent": self.stream.sent}
+                           if self.stream else None}
         summary["trust"] = {"violations": trust, "ok": not trust}
         summary["controller_fault_at_end"] = controller_fault or None
         summary["rejected_messages"] = {topic: {"count": n, "first": self.log.first_rejection[topic]}
@@ -336,6 +400,8 @@ class MonitorNode(Node):
         if not self.finished:
             self.drain()
         self.finalize(interrupted=self.final_stamp is None)
+        if self.stream is not None:
+            self.stream.close()
         self.tap.destroy_node()
 
 

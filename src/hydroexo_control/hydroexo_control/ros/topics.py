@@ -7,7 +7,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 __all__ = ["TOPICS", "QOS", "QOS_RECORD", "QOS_PUB", "QOS_LATCHED", "stamp_ns", "to_stamp", "set_stamp", "JOINT_STATES",
            "ACTUATOR_STATE", "WRENCH", "PLANT_TRUTH", "PLANT_REPORT", "MOTION_INTENT", "VALVE_COMMAND", "CONTROLLER_STATE",
-           "DIAGNOSTICS", "CLOCK", "WRENCH_FRAME"]
+           "DIAGNOSTICS", "CLOCK", "WRENCH_FRAME", "MARKERS", "ROBOT_DESCRIPTION", "WORLD_FRAME"]
 
 JOINT_STATES = "/hydroexo/joint_states"          # sensor_msgs/JointState: q [rad], q̇ [rad/s], τ_act [N m]
 ACTUATOR_STATE = "/hydroexo/actuator_state"      # hydroexo_msgs/ActuatorState: P1, P2 [Pa]
@@ -19,7 +19,10 @@ VALVE_COMMAND = "/hydroexo/valve_command"        # hydroexo_msgs/ValveCommand: u
 CONTROLLER_STATE = "/hydroexo/controller_state"  # hydroexo_msgs/ControllerState
 DIAGNOSTICS = "/hydroexo/diagnostics"            # diagnostic_msgs/DiagnosticArray
 CLOCK = "/clock"                                 # rosgraph_msgs/Clock (lockstep mode only)
+MARKERS = "/hydroexo/markers"                    # visualization_msgs/MarkerArray: the 3-D scene (monitor)
+ROBOT_DESCRIPTION = "/robot_description"         # std_msgs/String: the URDF, latched (monitor)
 WRENCH_FRAME = "back_plate"
+WORLD_FRAME = "world"                            # MODEL.md §1: x forward, y up; the ankle is the origin
 
 TOPICS = {
     JOINT_STATES: "sensor_msgs/msg/JointState",

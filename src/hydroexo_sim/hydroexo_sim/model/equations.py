@@ -18,7 +18,8 @@ import casadi as ca
 from .params import ExoParams
 
 __all__ = [
-    "link_angles", "contact_pose", "mass_matrix", "potential_energy", "gravity", "coriolis_matrix",
+    "link_angles", "contact_pose", "joint_positions", "distal_mount_angle", "cylinder_mounts",
+    "mass_matrix", "potential_energy", "gravity", "coriolis_matrix",
     "inverse_dynamics", "cylinder_length", "cylinder_displacement", "moment_arm", "chamber_volumes",
     "valve_flows", "orifice_flows", "relief_flow", "check_flow", "chamber_pressure_rates", "pressure_rates",
     "circuit_flows", "plant_pressure_rates", "actuator_torque", "interaction_force", "forward_dynamics",
@@ -51,6 +52,42 @@ def contact_pose(p: ExoParams, q: Expr) -> Expr:
     px = p.L_s * ca.cos(phi1) + p.L_t * ca.cos(phi2) + p.L_c * ca.cos(phi3)
     py = p.L_s * ca.sin(phi1) + p.L_t * ca.sin(phi2) + p.L_c * ca.sin(phi3)
     return ca.vertcat(px, py, phi3)
+
+
+def joint_positions(p: ExoParams, q: Expr) -> Expr:
+    """World positions (2×4) [m] of the ankle (the origin), knee, hip and back-plate contact, as
+    the columns, MODEL.md §1 and §3 (the contact's is the p_e of :func:`contact_pose`)."""
+    phi1, phi2, phi3 = link_angles(q)
+    knee = ca.vertcat(p.L_s * ca.cos(phi1), p.L_s * ca.sin(phi1))
+    hip = knee + ca.vertcat(p.L_t * ca.cos(phi2), p.L_t * ca.sin(phi2))
+    contact = hip + ca.vertcat(p.L_c * ca.cos(phi3), p.L_c * ca.sin(phi3))
+    return ca.horzcat(ca.DM.zeros(2), knee, hip, contact)
+
+
+def distal_mount_angle(p: ExoParams) -> Expr:
+    """Where each cylinder is mounted (3,) [rad] — one layout that gives MODEL.md §4's length law.
+
+    Cylinder i joins b_i along the proximal link, back from joint i (along φ_{i−1} + π, with φ_0 = π
+    the foot), to a_i on the distal link at this angle α_i = 3π/2 − q_i* from the distal link's axis
+    φ_i: the angle between the two mount vectors is then q_i − q_i* + π/2, so by the law of cosines
+    ℓ_i² = a_i² + b_i² + 2 a_i b_i sin(q_i − q_i*) (and the mount is square at q*). The law fixes
+    the layout up to a mirror image; only the visuals use this one."""
+    return 1.5 * ca.pi - ca.DM(p.q_star)
+
+
+def cylinder_mounts(p: ExoParams, q: Expr) -> tuple[Expr, Expr]:
+    """(A, B), each 2×3 [m]: world positions of each cylinder's distal mount A_i (a_i from joint i
+    on the distal link) and proximal mount B_i (b_i from joint i on the proximal link), so that
+    |A_i − B_i| = :func:`cylinder_length` (see :func:`distal_mount_angle`)."""
+    joints = joint_positions(p, q)
+    phi = ca.vertcat(ca.pi, *link_angles(q))  # φ_0 (the foot) .. φ_3
+    alpha = distal_mount_angle(p)
+    A, B = [], []
+    for i in range(3):
+        j = joints[:, i]
+        A.append(j + p.mount_a[i] * ca.vertcat(ca.cos(phi[i + 1] + alpha[i]), ca.sin(phi[i + 1] + alpha[i])))
+        B.append(j - p.mount_b[i] * ca.vertcat(ca.cos(phi[i]), ca.sin(phi[i])))
+    return ca.horzcat(*A), ca.horzcat(*B)
 
 
 def mass_matrix(p: ExoParams, q: Expr, beta: Expr) -> Expr:

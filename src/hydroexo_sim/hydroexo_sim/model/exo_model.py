@@ -50,6 +50,7 @@ class _Compiled:
         F = ca.Function
         self.pose = F("contact_pose", [q], [xe, ca.jacobian(xe, q)])
         self.pose_only = F("contact_pose_only", [q], [xe])
+        self.skel = F("skeleton", [q], [eq.joint_positions(p, q), *eq.cylinder_mounts(p, q), eq.cylinder_length(p, q)])
         self.M = F("mass_matrix", [q, beta], [eq.mass_matrix(p, q, beta)])
         self.C = F("coriolis_matrix", [q, qd, beta], [eq.coriolis_matrix(p, q, qd, beta)])
         self.G = F("gravity", [q, beta], [eq.gravity(p, q, beta)])
@@ -78,8 +79,9 @@ _POSE_CHUNK = 1024  # postures per compiled call: one fixed size, so one compile
 class _Callers:
     """NumpyFunction wrappers of the per-sample functions of one :class:`_Compiled`."""
 
-    NAMES = ("pose", "M", "C", "G", "V", "reg", "cyl", "flows", "prates", "tau", "fd")
+    NAMES = ("pose", "skel", "M", "C", "G", "V", "reg", "cyl", "flows", "prates", "tau", "fd")
     pose: NumpyFunction
+    skel: NumpyFunction
     M: NumpyFunction
     C: NumpyFunction
     G: NumpyFunction
@@ -168,6 +170,13 @@ class ExoModel:
             chunk[:m] = Q[:, i:i + m].T
             out[:, i:i + m] = self._pose_map(chunk.ravel()).reshape(_POSE_CHUNK, 3)[:m].T
         return out
+
+    def skeleton(self, q: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What a picture of the machine needs at posture q, in the world frame [m]: the joints
+        (2×4: ankle, knee, hip, back-plate contact), each cylinder's distal and proximal mount
+        (2×3 each, :func:`~hydroexo_sim.model.equations.cylinder_mounts`) and its length ℓ (3,)."""
+        joints, a, b, length = self._n.skel(_vec3("q", q))
+        return joints, a, b, length
 
     def contact_jacobian(self, q: npt.ArrayLike) -> np.ndarray:
         """J(q) = ∂x_e/∂q (3×3)."""

@@ -1,0 +1,87 @@
+"""The Foxglove layout of a hydroexo run: ``python -m hydroexo_control.foxglove_layout > docs/foxglove/hydroexo.json``.
+
+A 3-D panel (the markers and the URDF in the world frame, seen from the side: the sagittal plane
+is x–y with y up) beside tabs of plots, one per figure of the paper's Section IV: tracking error
+and valve input (Fig. 3), interaction force (Figs. 4–6), Δ_1n (Figs. 4, 5, 7), the low level's and
+the observer's θ_q (Fig. 8), and pressures and joint angles. Every plot reads a topic of the graph
+at its header stamp (the sample's time), so the one layout serves a bag and a live graph
+(``bringup --foxglove``). Built with ``foxglove.layouts`` (the SDK's layout API); the shipped file is
+checked against this module by the tests.
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+import foxglove.layouts as fl
+
+from .ros import topics as T
+
+_AXES = ("ankle", "knee", "hip")
+#: θ_q entries of Fig. 8 (MODEL.md §5: β = [ZZ1, ZZ2, ZZ3, MY3, MX1, MX2, MX3], then B_θ, Δ_3n, β_e, Δ_4n)
+_THETA_Q = {1: "ZZ2 (kg m^2)", 5: "MX2 (kg m)"}
+
+
+def _series(path: str, label: str) -> fl.PlotSeries:
+    return fl.PlotSeries(value=path, label=label, enabled=True, timestamp_method="headerStamp")
+
+
+def _plot(title: str, series: list[fl.PlotSeries], y_label: str) -> fl.PlotPanel:
+    return fl.PlotPanel(title=title, config=fl.PlotConfig(paths=series, y_axis_label=y_label, show_legend=True,
+                                                          legend_display="top", is_synced=True))
+
+
+def _per_joint(topic: str, field: str, unit_label: str) -> list[fl.PlotSeries]:
+    return [_series(f"{topic}.{field}[{i}]", f"{field} {axis} {unit_label}") for i, axis in enumerate(_AXES)]
+
+
+def _column(*panels: fl.PlotPanel) -> fl.SplitContainer:
+    return fl.SplitContainer(direction="column", items=[fl.SplitItem(content=p) for p in panels])
+
+
+def layout() -> fl.Layout:
+    """The layout (``foxglove.layouts.Layout``)."""
+    wrench = [_series(f"{T.WRENCH}.wrench.force.x", "F_x (N)"), _series(f"{T.WRENCH}.wrench.force.y", "F_y (N)"),
+              _series(f"{T.WRENCH}.wrench.torque.z", "tau_z (N m)")]
+    delta = [_series(f"{T.MOTION_INTENT}.theta_f[{3 + i}]", f"Delta_1n {c}")
+             for i, c in enumerate(("x (m)", "y (m)", "phi (rad)"))]
+    theta = [_series(f"{T.CONTROLLER_STATE}.{field}[{i}]", f"{name} {who}")
+             for field, who in (("theta_q", "controller"), ("theta_q_observer", "observer"))
+             for i, name in _THETA_Q.items()]
+    joints = [_series(f"{T.JOINT_STATES}.position[{i}]", f"q {a} (rad)") for i, a in enumerate(_AXES)] + [
+        _series(f"{T.MOTION_INTENT}.q_m[{i}]", f"q_m {a} (rad)") for i, a in enumerate(_AXES)]
+    tabs = [
+        ("Fig. 3 tracking", _column(_plot("tracking error q - q_m_hat", _per_joint(T.CONTROLLER_STATE, "tracking_error",
+                                                                                    "(rad)"), "rad"),
+                                    _plot("valve input u", _per_joint(T.VALVE_COMMAND, "u", "(V)"), "V"))),
+        ("Figs. 4-7 force", _column(_plot("interaction force F_hm", wrench, "N, N m"),
+                                    _plot("intent estimate Delta_1n", delta, "m, rad"))),
+        ("Fig. 8 theta_q", _column(_plot("theta_q: low level and observer", theta, "SI"))),
+        ("hydraulics", _column(_plot("chamber 1 pressure", _per_joint(T.ACTUATOR_STATE, "p1", "(Pa)"), "Pa"),
+                               _plot("chamber 2 pressure", _per_joint(T.ACTUATOR_STATE, "p2", "(Pa)"), "Pa"))),
+        ("joints", _column(_plot("joint angles and intent", joints, "rad"))),
+    ]
+    scene = fl.ThreeDeePanel(title="exoskeleton", config=fl.ThreeDeeConfig(
+        follow_tf=T.WORLD_FRAME, fixed_frame=T.WORLD_FRAME,
+        camera_state=fl.ThreeDeeCameraState(distance=3.0, perspective=True, phi=90.0, theta_offset=90.0,
+                                            target=(0.0, 0.8, 0.0)),
+        topics={T.MARKERS: fl.BaseRendererRosMarkerTopicSettings(visible=True),
+                T.ROBOT_DESCRIPTION: fl.BaseRendererUrdfTopicSettings(visible=True, control_mode="transforms",
+                                                                       opacity=0.6)}))
+    return fl.Layout(content=fl.SplitContainer(direction="row", items=[
+        fl.SplitItem(proportion=1, content=scene),
+        fl.SplitItem(proportion=1, content=fl.TabContainer(tabs=[fl.TabItem(title=t, content=c) for t, c in tabs]))]))
+
+
+def layout_json() -> str:
+    """The layout as the indented JSON file Foxglove imports (Layouts → Import)."""
+    return json.dumps(json.loads(layout().to_json()), indent=2) + "\n"
+
+
+def main() -> int:
+    sys.stdout.write(layout_json())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

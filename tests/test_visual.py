@@ -1,0 +1,204 @@
+"""The picture of the machine is the machine: URDF, frame transforms and markers agree with the
+model's kinematics (MODEL.md §1, §3, §4) at any posture."""
+import json
+import math
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Time
+
+from hydroexo_control.recording import make_typestore
+from hydroexo_control.ros.markers import TF_TYPE, LegMarkers, SceneInput, ViewScales, frame_transforms_cdr
+from hydroexo_control.visual import JOINTS, compose, frame_transforms, joint_values, urdf_xml
+from hydroexo_sim.model import ExoModel
+from ros_helpers import ROOT
+
+MODEL = ExoModel.default()
+RNG = np.random.default_rng(11)
+#: postures around the workspace: knee flexed (0, π), ankle and hip over wide ranges
+POSTURES = [np.array([RNG.uniform(-2.8, -0.6), RNG.uniform(0.1, 2.5), RNG.uniform(-1.2, 1.2)]) for _ in range(20)]
+
+
+@pytest.mark.parametrize("q", POSTURES[:8] + [MODEL.params.q_star])
+def test_cylinder_mounts_give_the_length_law_of_model_md(q):
+    """|A_i − B_i| = ℓ_i(q_i) = sqrt(a² + b² + 2ab sin(q_i − q_i*)), and the mount is square at q*."""
+    p = MODEL.params
+    joints, a, b, length = MODEL.skeleton(q)
+    law = np.sqrt(p.mount_a**2 + p.mount_b**2 + 2 * p.mount_a * p.mount_b * np.sin(q - p.q_star))
+    np.testing.assert_allclose(np.linalg.norm(a - b, axis=0), law, rtol=1e-12)
+    np.testing.assert_allclose(length, law, rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(a - joints[:, :3], axis=0), p.mount_a, rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(b - joints[:, :3], axis=0), p.mount_b, rtol=1e-12)
+    # x_L = ℓ(q) − ℓ(0): the plant's cylinder displacement comes out of the drawn geometry
+    np.testing.assert_allclose(length - MODEL.skeleton(np.zeros(3))[3], MODEL.cylinder_displacement(q), atol=1e-15)
+    if np.array_equal(q, p.q_star):
+        for i in range(3):
+            assert abs(np.dot(a[:, i] - joints[:, i], b[:, i] - joints[:, i])) < 1e-15
+
+
+def _urdf_forward_kinematics(xml: str, values: dict[str, float]) -> dict[str, tuple[float, float, float]]:
+    """World (x, y, yaw) of every link, read from the URDF text alone (origins, axes, joint types)."""
+    root = ET.fromstring(xml)
+    joints = {j.find("child").get("link"): j for j in root.findall("joint")}
+    pose = {"world": (0.0, 0.0, 0.0)}
+
+    def resolve(link):
+        if link in pose:
+            return pose[link]
+        j = joints[link]
+        px, py, pyaw = resolve(j.find("parent").get("link"))
+        o = j.find("origin")
+        x, y, z = map(float, o.get("xyz").split())
+        roll, pitch, yaw = map(float, o.get("rpy").split())
+        assert z == 0 and roll == 0 and pitch == 0, "a planar machine"
+        v = values.get(j.get("name"), 0.0) if j.get("type") != "fixed" else 0.0
+        axis = j.find("axis").get("xyz") if j.find("axis") is not None else None
+        if j.get("type") == "prismatic":
+            assert axis == "1 0 0"
+            x, y = x + math.cos(yaw) * v, y + math.sin(yaw) * v
+        elif j.get("type") != "fixed":
+            assert axis == "0 0 1"
+            yaw += v
+        c, s = math.cos(pyaw), math.sin(pyaw)
+        pose[link] = (px + c * x - s * y, py + s * x + c * y, pyaw + yaw)
+        return pose[link]
+
+    for link in joints:
+        resolve(link)
+    return pose
+
+
+@pytest.mark.parametrize("q", POSTURES[8:16])
+def test_the_urdf_at_q_puts_the_back_plate_at_x_e_and_each_rod_at_its_mount(q):
+    xml = urdf_xml(MODEL.params)
+    pose = _urdf_forward_kinematics(xml, joint_values(MODEL, q))
+    joints, a, _, _ = MODEL.skeleton(q)
+    x_e = MODEL.contact_pose(q)
+    np.testing.assert_allclose(pose["back_plate"][:2], x_e[:2], atol=1e-9)  # the URDF has 12 significant digits
+    assert math.isclose(math.remainder(pose["back_plate"][2] - x_e[2], 2 * math.pi), 0.0, abs_tol=1e-9)
+    for i, (name, link) in enumerate(zip(JOINTS, ("shank", "thigh", "upper_body"), strict=True)):
+        np.testing.assert_allclose(pose[link][:2], joints[:, i], atol=1e-9)
+        np.testing.assert_allclose(pose[f"{name}_cylinder_rod"][:2], a[:, i], atol=1e-9)
+    # the transforms a viewer gets compose to the same frames (no rounding there)
+    frames = compose(frame_transforms(MODEL, q))
+    np.testing.assert_allclose(frames["back_plate"][:2], x_e[:2], atol=1e-12)
+    for i, name in enumerate(JOINTS):
+        np.testing.assert_allclose(frames[f"{name}_cylinder_rod"][:2], a[:, i], atol=1e-12)
+
+
+def test_the_urdf_carries_the_models_masses_joints_and_limits():
+    p = MODEL.params
+    root = ET.fromstring(urdf_xml(p))
+    links = {link.get("name"): link for link in root.findall("link")}
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    # one tree: every link but world is the child of exactly one joint whose parent exists
+    children = [j.find("child").get("link") for j in joints.values()]
+    assert sorted(children) == sorted(set(links) - {"world"})
+    assert all(j.find("parent").get("link") in links for j in joints.values())
+    for link, mass, com in (("shank", p.m_s, p.L_Gs), ("thigh", p.m_t, p.L_Gt), ("upper_body", p.m_ub, p.L_Gub)):
+        inertial = links[link].find("inertial")
+        assert float(inertial.find("mass").get("value")) == pytest.approx(mass, rel=1e-6)
+        assert float(inertial.find("origin").get("xyz").split()[0]) == pytest.approx(com, rel=1e-6)
+    assert joints["knee"].get("type") == "revolute"
+    assert float(joints["knee"].find("limit").get("lower")) == 0.0
+    assert float(joints["knee"].find("limit").get("upper")) == pytest.approx(math.pi, rel=1e-5)
+    # effort: full supply pressure on the piston at the square posture, e.g. the knee
+    effort = float(joints["knee"].find("limit").get("effort"))
+    assert effort == pytest.approx((p.Ps - p.Pr) * p.A1[1] * MODEL.moment_arm(p.q_star)[1], rel=1e-5)
+    assert float(joints["hip"].find("dynamics").get("damping")) == pytest.approx(p.B[2])
+
+
+def test_python_m_urdf_prints_the_description_and_names_a_bad_model_file(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "hydroexo_control.urdf"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout == urdf_xml(MODEL.params)
+    bad = tmp_path / "exo.yaml"
+    bad.write_text("gravity_m_per_s2: -1\n")
+    r = subprocess.run([sys.executable, "-m", "hydroexo_control.urdf", "--model", str(bad)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and str(bad) in r.stderr and "Traceback" not in r.stderr
+
+
+def test_the_markers_draw_the_sample():
+    """The leg through the joints, the force arrow from the contact scaled in N, the torque along
+    z; x_h and x_m only when known; every marker in the world frame with a distinct namespace."""
+    q = POSTURES[16]
+    wrench = np.array([12.0, -30.0, 2.5])
+    draw = LegMarkers(MODEL, ViewScales(force_m_per_N=0.01, torque_m_per_N_m=0.02))
+    markers = {m.ns: m for m in draw(SceneInput(1.5, q, wrench), Time(sec=3)).markers}
+    joints, a, b, _ = MODEL.skeleton(q)
+    leg = np.array([[pt.x, pt.y] for pt in markers["leg"].points])
+    np.testing.assert_allclose(leg[:3], joints[:, :3].T, atol=1e-12)
+    force = markers["wrench/force"].points
+    np.testing.assert_allclose([force[0].x, force[0].y], joints[:, 3], atol=1e-12)
+    np.testing.assert_allclose([force[1].x - force[0].x, force[1].y - force[0].y], 0.01 * wrench[:2], atol=1e-12)
+    assert markers["wrench/torque"].points[1].z == pytest.approx(0.02 * 2.5)
+    rod = markers["cylinders/rod"].points[3]  # segment 1: the knee's, from the barrel's end to A_2
+    np.testing.assert_allclose([rod.x, rod.y], a[:, 1], atol=1e-12)
+    assert "human" not in markers and "desired" not in markers
+    assert all(m.header.frame_id == "world" and m.header.stamp.sec == 3 for m in markers.values())
+    assert "t = 1.500 s" in markers["text"].text and "F = (+12.0, -30.0) N" in markers["text"].text
+    x_h = np.array([0.1, 1.2, 1.7])
+    again = {m.ns: m for m in draw(SceneInput(1.6, q, wrench, x_h=x_h, x_m=x_h), Time(sec=4)).markers}
+    assert [again["human"].points[0].x, again["human"].points[0].y] == pytest.approx(x_h[:2])
+    assert len(again) == len({m.ns for m in again.values()})
+
+
+def test_the_frame_transforms_survive_the_wire():
+    """The TFMessage bytes (rosbags CDR) decode to the transforms that compose to the model's frames."""
+    ts = make_typestore()
+    q = POSTURES[17]
+    msg = ts.deserialize_cdr(frame_transforms_cdr(ts, MODEL, q, 1_500_000_000), TF_TYPE)
+    assert msg.transforms[0].header.stamp.sec == 1 and msg.transforms[0].header.stamp.nanosec == 500_000_000
+    expected = {t.child: t for t in frame_transforms(MODEL, q)}
+    for tr in msg.transforms:
+        e = expected[tr.child_frame_id]
+        assert tr.header.frame_id == e.parent
+        assert tr.transform.translation.x == pytest.approx(e.x) and tr.transform.translation.y == pytest.approx(e.y)
+        assert tr.transform.rotation.z == pytest.approx(math.sin(e.yaw / 2), abs=1e-12)
+        assert tr.transform.rotation.w == pytest.approx(math.cos(e.yaw / 2), abs=1e-12)
+
+
+def _plot_paths(node):
+    if isinstance(node, dict):
+        if node.get("panelType") == "Plot":
+            yield from (p["value"] for p in node["config"]["paths"])
+        for v in node.values():
+            yield from _plot_paths(v)
+    elif isinstance(node, list):
+        for v in node:
+            yield from _plot_paths(v)
+
+
+def test_the_shipped_foxglove_layout_is_generated_and_plots_fields_that_exist():
+    """docs/foxglove/hydroexo.json is what the layout module makes, and every plotted message path
+    names a topic of the graph and a field (and index) its message type has."""
+    import importlib
+
+    from hydroexo_control.foxglove_layout import layout_json
+    from hydroexo_control.ros import topics as T
+
+    shipped = (ROOT / "docs" / "foxglove" / "hydroexo.json").read_text()
+    assert shipped == layout_json(), "regenerate: python -m hydroexo_control.foxglove_layout > docs/foxglove/hydroexo.json"
+    paths = list(_plot_paths(json.loads(shipped)))
+    assert len(paths) >= 20
+    for path in paths:
+        topic, _, fields = path.partition(".")
+        assert topic in T.TOPICS, path
+        package, _, name = T.TOPICS[topic].split("/")
+        msg = getattr(importlib.import_module(f"{package}.msg"), name)()
+        kind = ""
+        for part in fields.split("."):
+            name, _, index = part.partition("[")
+            kind = msg.get_fields_and_field_types().get(name)
+            assert kind is not None, path
+            msg = getattr(msg, name)
+            if index:  # double[3]: a fixed array, index below 3; sequence<double>: any index
+                assert kind.startswith("sequence<double") or (
+                    kind.startswith("double[") and int(index.rstrip("]")) < int(kind[7:-1])), path
+                kind = "double"
+        assert kind == "double", path
