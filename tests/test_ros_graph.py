@@ -1,5 +1,6 @@
 """The ROS 2 graph: lockstep equals the batch runner, clean shutdown, start-up failure, hardware stand-in."""
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -111,7 +112,9 @@ def test_a_node_that_fails_to_start_is_named(tmp_path, layout, process):
     r, out = bringup(tmp_path, "--params", str(bad), "--scenario", "set1", "--duration", "0.2", "--no-record",
                      "--layout", layout, timeout=60)
     assert r.returncode != 0
-    assert process in r.stderr and "exited during start-up" in r.stderr
+    # named, with its phase: start-up, or (under load, when the node was in the graph before its
+    # process exited on the parameter) configure; the cause is in the log either way
+    assert process in r.stderr and re.search(r"exited during (start-up|configure)", r.stderr), r.stderr
     log = (out / "logs" / f"{process}.log").read_text()
     assert "[hydroexo_motion] error" in log and "bogus_gain" in log and "unknown parameter" in log
     summary = json.loads((out / "summary.json").read_text())

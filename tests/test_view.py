@@ -95,6 +95,14 @@ def test_the_bag_holds_the_robot_description_and_a_scene_that_follows_the_joints
             tf += 1
             assert {t.child_frame_id for t in m.ros_msg.transforms} >= {"shank", "thigh", "upper_body", "back_plate"}
     assert descriptions == 1 and len(drawn) >= 5 and tf == len(drawn)
+    # in time order, as a bag recovered after a crash is read: the view's messages used to be
+    # logged at "now", ahead of the loop's (logged at receive time, drained in batches)
+    from mcap.stream_reader import StreamReader
+    from mcap.records import Message
+
+    with open(bag, "rb") as f:
+        times = [r.log_time for r in StreamReader(f).records if isinstance(r, Message)]
+    assert len(times) > 1000 and all(b >= a for a, b in zip(times, times[1:]))
     model = ExoModel.default()
     for markers in drawn:
         t_ns = round(float(re.search(r"t = ([\d.]+) s", markers["text"].text).group(1)) * 1e9)

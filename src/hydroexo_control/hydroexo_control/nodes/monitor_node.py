@@ -99,6 +99,7 @@ class MonitorNode(Node):
         self.plant_events: dict[str, Any] | None = None  # the hydraulic events of the plant's newest report
         self.plant_flow_law = ""
         self.recorder = None
+        self._last_logged_ns = 0  # the newest log time written to the bag [ns]
         view_on = self.p["marker_rate_hz"] > 0
         if self.p["record_dir"]:
             try:
@@ -155,10 +156,14 @@ class MonitorNode(Node):
         self.create_timer(1.0 / self.p["marker_rate_hz"], self.draw, clock=self.wall)
 
     def _record(self, topic: str, data: bytes, t_ns: int) -> None:
+        """Write a message the monitor made. Its log time is that of the newest message recorded
+        (not now): the loop's messages are logged at their receive times, drained in batches, so
+        "now" would run ahead of them and the bag would not be in time order (a recovered bag is
+        read in that order)."""
         if self.finished or self.recorder is None:
             return
         try:
-            self.recorder.write(topic, data, t_ns)
+            self.recorder.write(topic, data, self._last_logged_ns or t_ns)
         except BagError as exc:
             self.recording_failed(str(exc))
 
@@ -199,6 +204,7 @@ class MonitorNode(Node):
             return
         if self.recorder is not None:
             try:
+                self._last_logged_ns = max(self._last_logged_ns, recv_ns)
                 self.recorder.write(topic, data, recv_ns)
             except BagError as exc:  # e.g. the disk is full: stop the run cleanly, keep what was written
                 self.recording_failed(str(exc))
