@@ -97,8 +97,8 @@ def test_the_bag_holds_the_robot_description_and_a_scene_that_follows_the_joints
     assert descriptions == 1 and len(drawn) >= 5 and tf == len(drawn)
     # in time order, as a bag recovered after a crash is read: the view's messages used to be
     # logged at "now", ahead of the loop's (logged at receive time, drained in batches)
-    from mcap.stream_reader import StreamReader
     from mcap.records import Message
+    from mcap.stream_reader import StreamReader
 
     with open(bag, "rb") as f:
         times = [r.log_time for r in StreamReader(f).records if isinstance(r, Message)]
