@@ -2,6 +2,7 @@
 import math
 
 import numpy as np
+import pytest
 from geometry_msgs.msg import WrenchStamped
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
@@ -75,3 +76,28 @@ def test_an_untrusted_input_the_plant_stopped_on_is_in_the_verdict_even_if_the_m
     motion = "untrusted input: /hydroexo/valve_command has 2 publishers"
     assert trust_violations([], ["c"], "", {"hydroexo_motion": motion}) == [
         "two different messages for one stamp: c", f"hydroexo_motion: {motion}"]
+
+
+def test_keep_up_judges_the_newest_second_of_the_plants_counters():
+    """Reports every 0.5 s: 1 kHz with every sample answered in time keeps up; a second holding
+    600 Hz steps, or 20 % of its samples answered late or never, lags; the run's report keeps the
+    worst figures, and nothing judged is not "keeps up"."""
+    from hydroexo_control.monitor import KeepUp
+
+    k = KeepUp(min_rate_hz=990, max_late=0.05, window_s=1.0)
+    steps = answered = late = 0
+    wall, verdicts = 0.0, []
+    for rate, late_share in [(1000, 0.0)] * 6 + [(600, 0.0)] * 2 + [(1000, 0.0)] * 4 + [(1000, 0.2)] * 2:
+        wall += 0.5
+        n = int(rate * 0.5)
+        steps += n
+        late += int(n * late_share / 2)  # half of the late share is answered late ...
+        answered += n - int(n * late_share / 2)  # ... and half never
+        verdicts.append(k.add(wall, steps, answered, late))
+    # the first judgement needs a second of reports; windows then span 1 s
+    assert verdicts == [None, None, False, False, False, False, True, True, True, False, False, False, True, True]
+    assert k.lagging and "20 % of samples answered late" in k.describe()
+    report = k.report()
+    assert report["keeps_up"] is False and report["windows_lagging"] == 5 and report["windows_judged"] == 12
+    assert report["worst_rate_hz"] == pytest.approx(600) and report["worst_late_fraction"] == pytest.approx(0.2)
+    assert KeepUp().report()["keeps_up"] is False

@@ -610,6 +610,12 @@ def _run(args, out: Path, params: Path) -> int:
     if runs and runs[0].get("label"):
         r = runs[0]
         print(f"[bringup] {r['label']}: stable={r.get('stable')} -> {out / 'summary.json'}", flush=True)
+    rt = (summary or {}).get("realtime")
+    if rt and rt.get("windows_judged") and not rt.get("keeps_up"):
+        print(f"[bringup] warning: the realtime loop did not keep up: {rt['windows_lagging']} of "
+              f"{rt['windows_judged']} judgements lagged (worst {rt['worst_rate_hz']:g} Hz, "
+              f"{100 * rt['worst_late_fraction']:.0f} % of samples answered late); see README, Performance",
+              file=sys.stderr)
     if code != ExitCode.OK:
         print(f"[bringup] exit code {int(code)} ({ExitCode(code).name})"
               + (f": {summary.get('ended_by')}" if summary and summary.get("ended_by") else ""), file=sys.stderr)

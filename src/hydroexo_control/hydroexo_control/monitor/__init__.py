@@ -3,7 +3,7 @@
 :mod:`.summary` (``summary.json``). The recorder is :mod:`hydroexo_control.recording`; the node
 that wires them to the graph is :mod:`hydroexo_control.nodes.monitor_node`."""
 from .samples import SAMPLE_TYPES, SampleLog
-from .status import StatusLine
+from .status import KeepUp, StatusLine
 from .summary import build_summary, trust_violations, write_summary
 
-__all__ = ["SAMPLE_TYPES", "SampleLog", "StatusLine", "build_summary", "trust_violations", "write_summary"]
+__all__ = ["SAMPLE_TYPES", "SampleLog", "StatusLine", "KeepUp", "build_summary", "trust_violations", "write_summary"]

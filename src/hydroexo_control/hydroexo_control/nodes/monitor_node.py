@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from hydroexo_msgs.msg import ControllerState, PlantReport
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -29,7 +29,7 @@ from hydroexo_sim.config import ConfigError, Field
 
 from ..controllers import nominal_theta_q
 from ..exit_codes import FIRST_SAMPLE, ExitCode
-from ..monitor import SAMPLE_TYPES, SampleLog, StatusLine, build_summary, trust_violations, write_summary
+from ..monitor import SAMPLE_TYPES, KeepUp, SampleLog, StatusLine, build_summary, trust_violations, write_summary
 from ..monitor.view import VIEW_TOPICS, FoxgloveStream, LiveView
 from ..recording import BagError, BagRecorder, make_typestore
 from ..ros import topics as T
@@ -38,6 +38,7 @@ from ..ros.markers import ViewScales
 from ..ros.params import COMMON, declare_node_parameters
 from ..ros.run_config import resolve_run
 from ..ros.runtime import hosted_nodes, run_node
+from ..ros.safety import diagnostics
 from ..ros.trust import PublisherCheck, expected_publishers
 from ..runs.metrics import hydraulics_metrics, run_metrics
 
@@ -84,6 +85,9 @@ class MonitorNode(Node):
         self.finished, self.exit_code = False, 0
         self.log = SampleLog(self.run.mode)
         self.status = StatusLine(self.run.mode)
+        # realtime: does the loop keep up? judged from the plant's reports (rate, answers on time)
+        self.keep_up = KeepUp() if self.run.mode == "realtime" else None
+        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.QOS_PUB) if self.keep_up else None
         self._wrench = self.log.decoders[T.WRENCH]  # the status line reads the wrench live
         self._states: collections.deque[bytes] = collections.deque(maxlen=50)  # newest controller states
         self.truth_seen = False
@@ -268,6 +272,8 @@ class MonitorNode(Node):
         if self.plant_timing.get("final") is True:
             return  # the plant's final report is its account of the run
         self.plant_timing, self.plant_events = plant_report_from_msg(report)
+        if self.keep_up is not None and not self.plant_timing["final"]:
+            self._judge_keep_up()
         self.plant_flow_law = report.flow_law
         if self.plant_timing["final"] and self.plant_timing["fault"] and not self.fault:
             self.fault = self.plant_timing["fault"]
@@ -276,6 +282,25 @@ class MonitorNode(Node):
             # that reports its end this way): after the last wrench seen
             self.final_stamp = self.status.last_ns or 0
             self.final_seen_at = time.monotonic()
+
+    def _judge_keep_up(self) -> None:
+        """WARN on /hydroexo/diagnostics (and in the status line) at every report while the
+        realtime loop lags; one OK when it keeps up again."""
+        assert self.keep_up is not None and self.pub_diag is not None
+        t = self.plant_timing
+        was = self.keep_up.lagging
+        lagging = self.keep_up.add(t["wall_s"], t["steps"], t.get("commands_received") or 0, t.get("late") or 0)
+        if lagging is None or not (lagging or was):
+            return
+        what = self.keep_up.describe()
+        if lagging != was:
+            log = self.get_logger().warning if lagging else self.get_logger().info
+            log(f"realtime loop {'cannot keep up' if lagging else 'keeps up again'}: {what}")
+        level = DiagnosticStatus.WARN if lagging else DiagnosticStatus.OK
+        message = f"realtime loop lagging: {what}" if lagging else f"realtime loop keeps up: {what}"
+        rate, late = self.keep_up.now or (0.0, 0.0)
+        self.pub_diag.publish(diagnostics(self.get_clock().now().to_msg(), "hydroexo_monitor", "realtime loop",
+                                          level, message, {"rate_hz": round(rate, 1), "late_fraction": round(late, 4)}))
 
     # ------------------------------------------------------------------ status and end
     def print_status(self) -> None:
@@ -286,7 +311,8 @@ class MonitorNode(Node):
             if all(math.isfinite(x) for x in error):
                 self.status.controller_error(error)
                 break
-        print(self.status.line(self._faults()), flush=True)
+        lag = f" | LAGGING: {self.keep_up.describe()}" if self.keep_up is not None and self.keep_up.lagging else ""
+        print(self.status.line(self._faults()) + lag, flush=True)
 
     def _faults(self) -> str:
         parts = ([f"plant: {self.fault}"] if self.fault else []) + [f"{n}: {m}" for n, m in self.node_faults.items()]
@@ -380,6 +406,8 @@ class MonitorNode(Node):
         summary = build_summary(self.run.scenario, self.run.mode, interrupted, metrics, self.plant_timing,
                                 int(s["t"].size), self.node_faults, time.monotonic() - self.t_wall0, bag)
         summary["plant"] = self.p["plant"]
+        if self.keep_up is not None:
+            summary["realtime"] = self.keep_up.report()
         summary["view"] = {"frames": self.view.frames if self.view else 0,
                            "foxglove": {"port": self.stream.port, "messages_sent": self.stream.sent}
                            if self.stream else None}
