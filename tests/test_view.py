@@ -103,6 +103,10 @@ def test_the_bag_holds_the_robot_description_and_a_scene_that_follows_the_joints
     with open(bag, "rb") as f:
         times = [r.log_time for r in StreamReader(f).records if isinstance(r, Message)]
     assert len(times) > 1000 and all(b >= a for a, b in zip(times, times[1:]))
+    from hydroexo_control.bag import plot_scene
+
+    png = plot_scene(out / "bag", tmp_path / "scene.png", frames=4)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     model = ExoModel.default()
     for markers in drawn:
         t_ns = round(float(re.search(r"t = ([\d.]+) s", markers["text"].text).group(1)) * 1e9)

@@ -202,3 +202,17 @@ def test_the_shipped_foxglove_layout_is_generated_and_plots_fields_that_exist():
                     kind.startswith("double[") and int(index.rstrip("]")) < int(kind[7:-1])), path
                 kind = "double"
         assert kind == "double", path
+
+
+def test_bag_scene_names_a_bag_recorded_without_the_view(tmp_path, capsys):
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from hydroexo_control.bag import main as bag_main
+    from hydroexo_control.recording import BagRecorder
+
+    with BagRecorder(tmp_path / "bag", {"/hydroexo/joint_states": "sensor_msgs/msg/JointState"}) as rec:
+        rec.write("/hydroexo/joint_states", serialize_message(JointState(name=["ankle"], position=[0.1])), 1)
+    assert bag_main(["scene", str(tmp_path / "bag")]) == 2
+    assert "no /hydroexo/markers (recorded without the 3-D view?)" in capsys.readouterr().err
+    assert not (tmp_path / "bag-scene.png").exists()

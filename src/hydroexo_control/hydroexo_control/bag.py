@@ -386,6 +386,63 @@ def plot_bag(path: Path, out: Path | None = None, time_base: str = "stamp") -> t
     return out, notes
 
 
+def plot_scene(path: Path, out: Path | None = None, frames: int = 6) -> Path:
+    """Draw the bag's 3-D view (``/hydroexo/markers``) in the sagittal plane at ``frames``
+    instants spread over the run, overlaid and coloured by time: the leg, the cylinders, the back
+    plate, the interaction-force arrow and, when recorded, the human's and the desired pose.
+
+    Returns the PNG written (default ``<path>-scene.png``). Raises :class:`BagError` if the bag
+    has no markers (recorded with ``marker_rate_hz: 0``, or before the view existed).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    if frames < 1:
+        raise ValueError(f"frames must be >= 1, got {frames}")
+    path = Path(path)
+    out = Path(out) if out is not None else path.parent / f"{path.name}-scene.png"
+    msgs = read_bag(path, topics=["/hydroexo/markers"]).get("/hydroexo/markers") or []
+    if not msgs:
+        raise BagError(f"{path} has no /hydroexo/markers (recorded without the 3-D view?)")
+    picks = [msgs[i][1] for i in np.unique(np.linspace(0, len(msgs) - 1, frames).round().astype(int))]
+    fig, ax = plt.subplots(figsize=(6.5, 7))
+    cmap = plt.get_cmap("viridis")
+    styles = {"leg": (4.0, None), "cylinders/barrel": (3.0, "#2659bf"), "cylinders/rod": (1.5, "#999999")}
+    for k, m in enumerate(picks):
+        c = cmap(k / max(1, len(picks) - 1))
+        mk = {x.ns: x for x in m.markers}
+        for ns, (width, colour) in styles.items():
+            if ns not in mk:
+                continue
+            pts = np.array([[p.x, p.y] for p in mk[ns].points])
+            segs = [pts] if ns == "leg" else [pts[i:i + 2] for i in range(0, len(pts), 2)]
+            for seg in segs:
+                ax.plot(seg[:, 0], seg[:, 1], color=colour or c, lw=width, alpha=0.9, solid_capstyle="round")
+        for ns, colour in (("wrench/force", "#d11a1a"), ("human", "#1aa64d"), ("desired", "#f2bf1a")):
+            if ns in mk and len(mk[ns].points) == 2:
+                a, b = mk[ns].points
+                ax.annotate("", xy=(b.x, b.y), xytext=(a.x, a.y),
+                            arrowprops={"arrowstyle": "->", "color": colour, "lw": 1.5, "alpha": 0.8})
+        if "text" in mk:
+            t = mk["text"].text.splitlines()[0]
+            top = np.array([[p.x, p.y] for p in mk["leg"].points])[-1] if "leg" in mk else (0, 0)
+            ax.text(top[0], top[1] + 0.03, t.replace("t = ", ""), color=c, fontsize=7, ha="center")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m] (forward)")
+    ax.set_ylabel("y [m] (up)")
+    ax.grid(True, alpha=0.3)
+    name = path.parent.name if path.name == "bag" else path.name
+    ax.set_title(f"{name}: the leg at {len(picks)} instants (red: F_hm, green: x_h, yellow: x_m)", fontsize=9)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
+
+
 # ------------------------------------------------------------------------------------------
 # CLI
 # ------------------------------------------------------------------------------------------
@@ -409,11 +466,17 @@ def main(argv=None) -> int:
     p_plot.add_argument("--out", type=Path, default=None, help="PNG to write (default: DIR.png)")
     p_plot.add_argument("--time", choices=("stamp", "record"), default="stamp",
                         help="time axis: header.stamp (default) or bag timestamp")
+    p_scene = sub.add_parser("scene", help="the recorded 3-D view in the sagittal plane at a few instants")
+    p_scene.add_argument("dir", type=Path, help="bag directory")
+    p_scene.add_argument("--out", type=Path, default=None, help="PNG to write (default: DIR-scene.png)")
+    p_scene.add_argument("--frames", type=int, default=6, help="instants drawn, spread over the run (default 6)")
     args = parser.parse_args(argv)
     try:
         _recover_if_needed(args.dir)
         if args.cmd == "info":
             print(format_info(bag_info(args.dir)))
+        elif args.cmd == "scene":
+            print(f"wrote {plot_scene(args.dir, args.out, args.frames)}")
         else:
             out, notes = plot_bag(args.dir, args.out, args.time)
             for n in notes:
