@@ -404,9 +404,9 @@ def plot_scene(path: Path, out: Path | None = None, frames: int = 6) -> Path:
         raise ValueError(f"frames must be >= 1, got {frames}")
     path = Path(path)
     out = Path(out) if out is not None else path.parent / f"{path.name}-scene.png"
-    msgs = read_bag(path, topics=["/hydroexo/markers"]).get("/hydroexo/markers") or []
-    if not msgs:
+    if not bag_info(path)["topics"].get("/hydroexo/markers", {}).get("count"):
         raise BagError(f"{path} has no /hydroexo/markers (recorded without the 3-D view?)")
+    msgs = read_bag(path, topics=["/hydroexo/markers"])["/hydroexo/markers"]
     picks = [msgs[i][1] for i in np.unique(np.linspace(0, len(msgs) - 1, frames).round().astype(int))]
     fig, ax = plt.subplots(figsize=(6.5, 7))
     cmap = plt.get_cmap("viridis")
