@@ -38,14 +38,19 @@ def alive(pid: int) -> bool:
 
 
 class Procs:
-    """Start processes; on exit end every one still running (SIGINT, then SIGKILL) and reap it."""
+    """Start processes, each in a process group of its own; on exit end every one still running
+    (SIGINT to it, then SIGKILL to its whole group) and reap it. Killing only the launcher once left
+    its node processes running: a whole graph stayed on the test's domain, and a later test given
+    the same domain id found "another hydroexo graph" there (seen under load)."""
+
+    STOP_S = 30.0  # for a launcher to stop its graph after SIGINT, under load
 
     def __init__(self):
         self.procs = []
 
     def start(self, args, env, **kw):
         p = subprocess.Popen([sys.executable, *args], env=env, cwd=ROOT, stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT, text=True, **kw)
+                             stderr=subprocess.STDOUT, text=True, start_new_session=True, **kw)
         self.procs.append(p)
         return p
 
@@ -59,10 +64,14 @@ class Procs:
         t0 = time.monotonic()
         for p in self.procs:
             try:
-                p.wait(timeout=max(0.1, 10 - (time.monotonic() - t0)))
+                p.wait(timeout=max(0.1, self.STOP_S - (time.monotonic() - t0)))
             except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+                pass
+            try:  # whatever of its group is left (its children too), by its group id: ours
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            p.wait()
 
 
 class LineWatcher:

@@ -309,8 +309,10 @@ def test_after_a_host_stall_the_valves_stay_in_their_normal_range(tmp_path):
     assert after.max() < max(2.0 * before, 1.0), (before, after.max())
     assert "restarted from the measured state" in watch.text
     # and the run says it did not keep up (issue 14): a WARN while it lagged, keeps_up false
-    rt = json.loads((out / "summary.json").read_text())["realtime"]
-    assert rt["keeps_up"] is False and rt["windows_lagging"] >= 1 and rt["worst_rate_hz"] < 990, rt
+    summary = json.loads((out / "summary.json").read_text())
+    rt = summary["realtime"]
+    # the stall's own window: far below the run's mean rate (which a loaded machine lowers too)
+    assert rt["keeps_up"] is False and rt["worst_rate_hz"] < 0.5 * summary["timing"]["rate_hz"], (rt, summary["timing"])
     diag = read_bag(out / "bag", topics=["/hydroexo/diagnostics"])["/hydroexo/diagnostics"]
     assert any(st.name == "hydroexo_monitor" and st.level == 1 and "realtime loop lagging" in st.message
                for _, m in diag for st in m.status)

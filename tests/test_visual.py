@@ -77,14 +77,17 @@ def test_the_urdf_at_q_puts_the_back_plate_at_x_e_and_each_rod_at_its_mount(q):
     pose = _urdf_forward_kinematics(xml, joint_values(MODEL, q))
     joints, a, _, _ = MODEL.skeleton(q)
     x_e = MODEL.contact_pose(q)
-    np.testing.assert_allclose(pose["back_plate"][:2], x_e[:2], atol=1e-9)  # the URDF has 12 significant digits
-    assert math.isclose(math.remainder(pose["back_plate"][2] - x_e[2], 2 * math.pi), 0.0, abs_tol=1e-9)
+    np.testing.assert_allclose(pose["back_plate_link"][:2], x_e[:2], atol=1e-9)  # the URDF has 12 significant digits
+    assert math.isclose(math.remainder(pose["back_plate_link"][2] - x_e[2], 2 * math.pi), 0.0, abs_tol=1e-9)
     for i, (name, link) in enumerate(zip(JOINTS, ("shank", "thigh", "upper_body"), strict=True)):
         np.testing.assert_allclose(pose[link][:2], joints[:, i], atol=1e-9)
         np.testing.assert_allclose(pose[f"{name}_cylinder_rod"][:2], a[:, i], atol=1e-9)
     # the transforms a viewer gets compose to the same frames (no rounding there)
     frames = compose(frame_transforms(MODEL, q))
-    np.testing.assert_allclose(frames["back_plate"][:2], x_e[:2], atol=1e-12)
+    np.testing.assert_allclose(frames["back_plate_link"][:2], x_e[:2], atol=1e-12)
+    # the wrench's frame: at the contact with the world's axes (its components are world axes,
+    # MODEL.md §3); a frame turned with the trunk made TF-based tools draw the force rotated by φ3
+    assert frames["back_plate"] == pytest.approx((x_e[0], x_e[1], 0.0), abs=1e-12)
     for i, name in enumerate(JOINTS):
         np.testing.assert_allclose(frames[f"{name}_cylinder_rod"][:2], a[:, i], atol=1e-12)
 
@@ -109,6 +112,10 @@ def test_the_urdf_carries_the_models_masses_joints_and_limits():
     effort = float(joints["knee"].find("limit").get("effort"))
     assert effort == pytest.approx((p.Ps - p.Pr) * p.A1[1] * MODEL.moment_arm(p.q_star)[1], rel=1e-5)
     assert float(joints["hip"].find("dynamics").get("damping")) == pytest.approx(p.B[2])
+    # the foot is drawn under the ankle (its frame is turned by π: a sign slip drew it through the shank)
+    fx, fy, _ = map(float, links["foot"].find("visual/origin").get("xyz").split())
+    _, _, yaw = _urdf_forward_kinematics(urdf_xml(p), {})["foot"]
+    assert math.sin(yaw) * fx + math.cos(yaw) * fy < 0  # the world y of the foot's centre
 
 
 def test_python_m_urdf_prints_the_description_and_names_a_bad_model_file(tmp_path):
@@ -184,6 +191,20 @@ def test_the_shipped_foxglove_layout_is_generated_and_plots_fields_that_exist():
 
     shipped = (ROOT / "docs" / "foxglove" / "hydroexo.json").read_text()
     assert shipped == layout_json(), "regenerate: python -m hydroexo_control.foxglove_layout > docs/foxglove/hydroexo.json"
+    # Fig. 8 shows the θ̂_q entries C3 adapts (non-zero rates); ZZ2 and MX2 were plotted once, flat lines
+    import yaml
+
+    from hydroexo_control.foxglove_layout import THETA_Q_PLOTTED
+
+    def find(d, key):
+        if key in d:
+            return d[key]
+        found = [find(x, key) for x in d.values() if isinstance(x, dict)]
+        return next((f for f in found if f is not None), None)
+
+    adaptation = find(yaml.safe_load((ROOT / "config" / "controllers.yaml").read_text()), "adaptation")
+    adapted = {i for i, r in enumerate(adaptation["controller_rates"]) if r}
+    assert set(THETA_Q_PLOTTED) == adapted
     paths = list(_plot_paths(json.loads(shipped)))
     assert len(paths) >= 20
     for path in paths:
@@ -216,3 +237,50 @@ def test_bag_scene_names_a_bag_recorded_without_the_view(tmp_path, capsys):
     assert bag_main(["scene", str(tmp_path / "bag")]) == 2
     assert "no /hydroexo/markers (recorded without the 3-D view?)" in capsys.readouterr().err
     assert not (tmp_path / "bag-scene.png").exists()
+
+
+def test_the_live_view_draws_on_through_samples_it_cannot_draw():
+    """Malformed or implausible joint states (empty bytes, big-endian garbage, q = 1e308, NaN)
+    are skipped and counted; a good sample after them is drawn. q = 1e308 used to raise out of
+    the draw timer (cos of an overflowed angle), which ends the monitor and, in the single
+    layout, the whole graph."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from hydroexo_control.monitor.view import LiveView
+    from hydroexo_control.ros import topics as T
+
+    drawn = []
+    view = LiveView(MODEL, make_typestore(), ViewScales(), publish=drawn.append)
+
+    def js(q, sec=1):
+        m = JointState(name=["ankle", "knee", "hip"], position=list(q), velocity=[0.0] * 3, effort=[0.0] * 3)
+        m.header.stamp.sec = sec
+        return serialize_message(m)
+
+    bad = [b"", b"\x00\x01garbage-not-little-endian", js([1e308, 1e308, 0.0]), js([np.nan, 0.5, 0.0]),
+           js([-2.0, 0.5])]
+    for k, data in enumerate(bad):
+        view.note(T.JOINT_STATES, data)
+        assert view.tick(Time(sec=k), k) is False
+    assert view.skipped == len(bad) and not drawn
+    view.note(T.JOINT_STATES, js([-2.0, 0.5, 0.0], sec=2))
+    view.note(T.WRENCH, b"\x00\x01bad wrench")  # a bad wrench: drawn without the force arrow
+    assert view.tick(Time(sec=9), 9) is True and len(drawn) == 1
+    from rclpy.serialization import deserialize_message
+    from visualization_msgs.msg import MarkerArray
+
+    names = {m.ns for m in deserialize_message(drawn[0], MarkerArray).markers}
+    assert "leg" in names and "wrench/force" not in names
+
+
+def test_keep_up_ignores_reports_it_cannot_judge():
+    """A driver's PlantReport with NaN wall time (None after conversion), or counters that go
+    back, neither crash the judgement nor count as a verdict."""
+    from hydroexo_control.monitor import KeepUp
+
+    k = KeepUp()
+    assert k.add(None, 10, 10, 0) is None and k.add(float("nan"), 10, 10, 0) is None
+    assert k.add(0.5, 500, 500, 0) is None and k.add(1.5, 1500, 1500, 0) is False
+    assert k.add(1.0, 100, 100, 0) is None  # went back: judged afresh from here
+    assert k.add(2.0, 1100, 1100, 0) is False and k.report()["windows_judged"] == 2

@@ -3,10 +3,10 @@
 A 3-D panel (the markers and the URDF in the world frame, seen from the side: the sagittal plane
 is x–y with y up) beside tabs of plots, one per figure of the paper's Section IV: tracking error
 and valve input (Fig. 3), interaction force (Figs. 4–6), Δ_1n (Figs. 4, 5, 7), the low level's and
-the observer's θ_q (Fig. 8), and pressures and joint angles. Every plot reads a topic of the graph
-at its header stamp (the sample's time), so the one layout serves a bag and a live graph
-(``bringup --foxglove``). Built with ``foxglove.layouts`` (the SDK's layout API); the shipped file is
-checked against this module by the tests.
+the observer's θ̂_q entries that C3 adapts (β1, β5: Fig. 8), and pressures and joint angles. Every
+plot reads a topic of the graph at its receive time (the bag's log time, and the live stream's),
+so the one layout serves a bag and a live graph (``bringup --foxglove``). Built with
+``foxglove.layouts`` (the SDK's layout API); the tests check the shipped file against this module.
 """
 from __future__ import annotations
 
@@ -18,12 +18,15 @@ import foxglove.layouts as fl
 from .ros import topics as T
 
 _AXES = ("ankle", "knee", "hip")
-#: θ_q entries of Fig. 8 (MODEL.md §5: β = [ZZ1, ZZ2, ZZ3, MY3, MX1, MX2, MX3], then B_θ, Δ_3n, β_e, Δ_4n)
-_THETA_Q = {1: "ZZ2 (kg m^2)", 5: "MX2 (kg m)"}
+#: θ_q entries of Fig. 8: the two C3 adapts, β1 and β5 (MODEL.md §5: β = [ZZ1, ZZ2, ZZ3, MY3, MX1, MX2,
+#: MX3], then B_θ, Δ_3n, β_e, Δ_4n; config/controllers.yaml adaptation rates)
+THETA_Q_PLOTTED = {0: "beta1 ZZ1 (kg m^2)", 4: "beta5 MX1 (kg m)"}
 
 
 def _series(path: str, label: str) -> fl.PlotSeries:
-    return fl.PlotSeries(value=path, label=label, enabled=True, timestamp_method="headerStamp")
+    # receive time: the bag's log time and the live stream's are the same clock (a lockstep run's
+    # header stamps are simulated time from 0, which a player's timeline does not share)
+    return fl.PlotSeries(value=path, label=label, enabled=True, timestamp_method="receiveTime")
 
 
 def _plot(title: str, series: list[fl.PlotSeries], y_label: str) -> fl.PlotPanel:
@@ -47,7 +50,7 @@ def layout() -> fl.Layout:
              for i, c in enumerate(("x (m)", "y (m)", "phi (rad)"))]
     theta = [_series(f"{T.CONTROLLER_STATE}.{field}[{i}]", f"{name} {who}")
              for field, who in (("theta_q", "controller"), ("theta_q_observer", "observer"))
-             for i, name in _THETA_Q.items()]
+             for i, name in THETA_Q_PLOTTED.items()]
     joints = [_series(f"{T.JOINT_STATES}.position[{i}]", f"q {a} (rad)") for i, a in enumerate(_AXES)] + [
         _series(f"{T.MOTION_INTENT}.q_m[{i}]", f"q_m {a} (rad)") for i, a in enumerate(_AXES)]
     tabs = [
@@ -63,8 +66,8 @@ def layout() -> fl.Layout:
     ]
     scene = fl.ThreeDeePanel(title="exoskeleton", config=fl.ThreeDeeConfig(
         follow_tf=T.WORLD_FRAME, fixed_frame=T.WORLD_FRAME,
-        camera_state=fl.ThreeDeeCameraState(distance=3.0, perspective=True, phi=90.0, theta_offset=90.0,
-                                            target=(0.0, 0.8, 0.0)),
+        # the 2-D view looks down the z axis onto the x-y plane: the sagittal plane, y up
+        camera_state=fl.ThreeDeeCameraState(distance=2.5, perspective=False, target=(0.1, 0.7, 0.0)),
         topics={T.MARKERS: fl.BaseRendererRosMarkerTopicSettings(visible=True),
                 T.ROBOT_DESCRIPTION: fl.BaseRendererUrdfTopicSettings(visible=True, control_mode="transforms",
                                                                        opacity=0.6)}))

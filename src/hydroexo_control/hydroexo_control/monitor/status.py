@@ -79,7 +79,13 @@ class KeepUp:
 
     def add(self, wall_s: float, steps: int, commands_received: int, commands_late: int) -> bool | None:
         """One report of the plant's counters (``wall_s`` since its first sample); returns whether
-        the newest window lags, or None until a window of wall time has passed."""
+        the newest window lags, or None until a window of wall time has passed. Counters that are
+        not finite numbers, or go back (a restarted or foreign reporter), restart the judgement."""
+        values = (wall_s, steps, commands_received, commands_late)
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+            return None
+        if self._history and (wall_s <= self._history[-1][0] or steps < self._history[-1][1]):
+            self._history = []
         self._history.append((wall_s, steps, commands_received - commands_late))
         start = next((h for h in reversed(self._history) if wall_s - h[0] >= self.window_s), None)
         if start is None:

@@ -7,7 +7,6 @@ and drawn. Nothing here is on the control loop's path: the loop never waits for 
 """
 from __future__ import annotations
 
-import logging
 import time
 from typing import Any
 
@@ -32,7 +31,8 @@ __all__ = ["VIEW_TOPICS", "LiveView", "FoxgloveStream"]
 VIEW_TOPICS = {T.MARKERS: "visualization_msgs/msg/MarkerArray", T.ROBOT_DESCRIPTION: "std_msgs/msg/String",
                TF_TOPIC: TF_TYPE}
 
-_log = logging.getLogger(__name__)
+#: joint angles beyond this are not a posture (a sensor fault or a forger): not drawn [rad]
+MAX_ANGLE_RAD = 10.0
 
 
 class FoxgloveStream:
@@ -41,7 +41,8 @@ class FoxgloveStream:
     one Foxglove layout serves a live graph and its bag. Loop topics (1 kHz) are thinned to at most
     ``rate_hz`` messages per second each, by arrival time; the view's own topics pass as they come.
     The server runs in its own threads (Rust): a client that reads slowly loses the oldest
-    messages of its backlog, never stalls this process."""
+    messages of its backlog, never stalls this process. It listens on ``host`` (loopback by
+    default, as all of the graph's traffic: from another machine, tunnel the port)."""
 
     def __init__(self, port: int, typestore: Any, topics: dict[str, str], rate_hz: float = 50.0,
                  host: str = "127.0.0.1"):
@@ -49,17 +50,22 @@ class FoxgloveStream:
 
         self._foxglove = foxglove
         self.context = foxglove.Context()
-        self.server = foxglove.start_server(name="hydroexo", host=host, port=port, context=self.context,
-                                            message_backlog_size=1024)
-        self.port = self.server.port
         self.period_ns = int(1e9 / rate_hz)
         self._last: dict[str, int] = {}
         self.channels: dict[str, Any] = {}
-        for topic, typ in topics.items():
-            text = typestore.generate_msgdef(typ, ros_version=2)[0]
-            schema = foxglove.Schema(name=typ, encoding="ros2msg", data=text.encode())
-            self.channels[topic] = foxglove.Channel(topic, schema=schema, message_encoding="cdr", context=self.context)
         self.sent = 0
+        self.server = foxglove.start_server(name="hydroexo", host=host, port=port, context=self.context,
+                                            message_backlog_size=1024)
+        self.port = self.server.port
+        try:
+            for topic, typ in topics.items():
+                text = typestore.generate_msgdef(typ, ros_version=2)[0]
+                schema = foxglove.Schema(name=typ, encoding="ros2msg", data=text.encode())
+                self.channels[topic] = foxglove.Channel(topic, schema=schema, message_encoding="cdr",
+                                                        context=self.context)
+        except Exception:
+            self.server.stop()
+            raise
 
     def log(self, topic: str, data: bytes, t_ns: int, thin: bool = True) -> None:
         """Send one message (CDR ``data``, log time ``t_ns`` [ns]) unless thinned out."""
@@ -98,11 +104,18 @@ class LiveView:
         self._description_sent_at = -1.0
         self.frames = 0
         self.skipped = 0  # ticks whose newest joint state could not be drawn (malformed, outside the workspace)
+        self.last_error = ""
+        self._first_ns: int | None = None
 
     def note(self, topic: str, data: bytes) -> None:
         """Keep the newest bytes of a topic the scene is drawn from."""
         if topic in self._decoders:
             self._latest[topic] = data
+            if topic == T.JOINT_STATES and self._first_ns is None:
+                try:  # the run's first sample: the label's time origin
+                    self._first_ns = T.stamp_ns(self._decoders[topic](data).header)
+                except (ValueError, IndexError, TypeError, AttributeError):
+                    pass
 
     def start(self, t_ns: int) -> None:
         """The robot description, once, at the start of the run (the ROS topic is latched)."""
@@ -115,13 +128,23 @@ class LiveView:
             return None
         try:
             value = np.asarray(get(self._decoders[topic](data)), dtype=float)
-        except (ValueError, IndexError, TypeError):
+        except (ValueError, IndexError, TypeError, AttributeError):
             return None
-        return value if value.shape == (3,) and np.all(np.isfinite(value)) else None
+        return value if value.shape == (3,) and np.all(np.isfinite(value)) and np.all(np.abs(value) < 1e6) else None
 
     def tick(self, stamp: Any, t_ns: int) -> bool:
         """Draw the newest sample (if a new joint state came since the last tick); ``stamp``
-        (builtin_interfaces/Time) and ``t_ns`` [ns] are now, on the monitor's clock. True if drawn."""
+        (builtin_interfaces/Time) and ``t_ns`` [ns] are now, on the monitor's clock. True if drawn.
+        Never raises: a sample it cannot draw (malformed, outside any posture) is counted in
+        :attr:`skipped` and the view goes on with the next."""
+        try:
+            return self._tick(stamp, t_ns)
+        except Exception as exc:  # noqa: BLE001 — the view must never take the monitor (or the loop) down
+            self.skipped += 1
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            return False
+
+    def _tick(self, stamp: Any, t_ns: int) -> bool:
         if self.stream is not None and time.monotonic() - self._description_sent_at > 2.0:
             # no latching on a WebSocket: a client that connects later gets it within 2 s
             self.stream.log(T.ROBOT_DESCRIPTION, self._description_cdr, t_ns, thin=False)
@@ -133,13 +156,16 @@ class LiveView:
         try:
             msg = self._decoders[T.JOINT_STATES](js)
             q = joint_positions(msg)
-            t = T.stamp_ns(msg.header) * 1e-9
-        except (ValueError, IndexError, TypeError):
+            stamp_ns = T.stamp_ns(msg.header)
+        except (ValueError, IndexError, TypeError, AttributeError):
             self.skipped += 1
             return False
-        if q.shape != (3,) or not np.all(np.isfinite(q)):
+        if q.shape != (3,) or not np.all(np.isfinite(q)) or np.any(np.abs(q) > MAX_ANGLE_RAD):
             self.skipped += 1
             return False
+        if self._first_ns is None:
+            self._first_ns = stamp_ns
+        t = (stamp_ns - self._first_ns) * 1e-9  # the run's time (realtime stamps are wall-clock times)
         wrench = self._value(T.WRENCH, lambda m: (m.wrench.force.x, m.wrench.force.y, m.wrench.torque.z))
         scene = SceneInput(t, q, wrench, self._value(T.PLANT_TRUTH, lambda m: m.x_h),
                            self._value(T.MOTION_INTENT, lambda m: m.x_m))

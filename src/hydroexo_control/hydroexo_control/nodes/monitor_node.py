@@ -71,6 +71,9 @@ SCHEMA = COMMON | {
                               "(wall clock)", gt=0.0, le=60.0, default=1.0),
 }
 
+#: the 3-D view's rate when the monitor shares its process with a realtime control loop [Hz]
+SHARED_REALTIME_MARKER_HZ = 5.0
+
 #: every topic the monitor reads
 _TYPES: dict[str, Any] = SAMPLE_TYPES | {T.DIAGNOSTICS: DiagnosticArray, T.PLANT_REPORT: PlantReport}
 
@@ -157,7 +160,15 @@ class MonitorNode(Node):
                              record=self._record if self.recorder is not None else None, stream=self.stream)
         pub_description.publish(self.view.robot_description)
         self.view.start(self.get_clock().now().nanoseconds)
-        self.create_timer(1.0 / self.p["marker_rate_hz"], self.draw, clock=self.wall)
+        rate = self.p["marker_rate_hz"]
+        if self.run.mode == "realtime" and hosted_nodes() != ["hydroexo_monitor"] and rate > SHARED_REALTIME_MARKER_HZ:
+            # a frame costs 1-3 ms of this process's one thread: at 30 Hz beside the 1 kHz loop that
+            # is 30-90 late periods a second, more than the keep-up budget (5 %)
+            rate = SHARED_REALTIME_MARKER_HZ
+            self.get_logger().info(f"3-D view at {rate:g} Hz (not {self.p['marker_rate_hz']:g}): realtime, and "
+                                   f"this process hosts the control loop too (--layout composed gives it its own)")
+        self.marker_rate_hz = rate
+        self.create_timer(1.0 / rate, self.draw, clock=self.wall)
 
     def _record(self, topic: str, data: bytes, t_ns: int) -> None:
         """Write a message the monitor made. Its log time is that of the newest message recorded
@@ -167,14 +178,20 @@ class MonitorNode(Node):
         if self.finished or self.recorder is None:
             return
         try:
-            self.recorder.write(topic, data, self._last_logged_ns or t_ns)
+            self._last_logged_ns = self._last_logged_ns or t_ns
+            self.recorder.write(topic, data, self._last_logged_ns)
         except BagError as exc:
             self.recording_failed(str(exc))
 
     def draw(self) -> None:
         if self.view is not None and not self.finished:
             now = self.get_clock().now()
+            skipped = self.view.skipped
             self.view.tick(now.to_msg(), now.nanoseconds)
+            if self.view.skipped > skipped:
+                self.get_logger().warning(f"3-D view: a sample could not be drawn ({self.view.skipped} so far)"
+                                          + (f": {self.view.last_error}" if self.view.last_error else ""),
+                                          throttle_duration_sec=5.0)
 
     # ------------------------------------------------------------------ data
     def drain(self) -> None:
@@ -208,15 +225,17 @@ class MonitorNode(Node):
             return
         if self.recorder is not None:
             try:
+                # receive times of different readers can cross between drains by a little: the bag
+                # keeps its log times in order (a recovered bag is read in that order)
                 self._last_logged_ns = max(self._last_logged_ns, recv_ns)
-                self.recorder.write(topic, data, recv_ns)
+                self.recorder.write(topic, data, self._last_logged_ns)
             except BagError as exc:  # e.g. the disk is full: stop the run cleanly, keep what was written
                 self.recording_failed(str(exc))
                 return
         if self.view is not None:
             self.view.note(topic, data)
-        if self.stream is not None:
-            self.stream.log(topic, data, recv_ns)
+        if self.stream is not None:  # the loop's topics thinned; diagnostics and reports as they come
+            self.stream.log(topic, data, recv_ns, thin=topic in SAMPLE_TYPES)
         if topic == T.PLANT_REPORT:
             self.on_plant_report(deserialize_message(data, PlantReport))
         elif topic == T.DIAGNOSTICS:
@@ -409,6 +428,8 @@ class MonitorNode(Node):
         if self.keep_up is not None:
             summary["realtime"] = self.keep_up.report()
         summary["view"] = {"frames": self.view.frames if self.view else 0,
+                           "skipped": self.view.skipped if self.view else 0,
+                           "marker_rate_hz": self.marker_rate_hz if self.view else 0.0,
                            "foxglove": {"port": self.stream.port, "messages_sent": self.stream.sent}
                            if self.stream else None}
         summary["trust"] = {"violations": trust, "ok": not trust}
@@ -431,12 +452,14 @@ class MonitorNode(Node):
                   + (f" fault: {self.fault}" if self.fault else ""), flush=True)
 
     def close(self) -> None:
-        if not self.finished:
-            self.drain()
-        self.finalize(interrupted=self.final_stamp is None)
-        if self.stream is not None:
-            self.stream.close()
-        self.tap.destroy_node()
+        try:
+            if not self.finished:
+                self.drain()
+            self.finalize(interrupted=self.final_stamp is None)
+        finally:
+            if self.stream is not None:
+                self.stream.close()
+            self.tap.destroy_node()
 
 
 def _fmt(v: list) -> str:

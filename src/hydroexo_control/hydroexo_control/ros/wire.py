@@ -100,7 +100,10 @@ def decode(data: bytes, msg_class: Any) -> Any:
     if data[:2] != _CDR_LE:
         from rclpy.serialization import deserialize_message
 
-        return deserialize_message(data, msg_class)
+        try:
+            return deserialize_message(data, msg_class)
+        except Exception as exc:  # noqa: BLE001 — rclpy raises its RMWError (not a ValueError) here
+            raise ValueError(f"undecodable {msg_class.__name__}: {type(exc).__name__}: {exc}") from None
     try:
         out, _ = _read_msg(layout(msg_class), data, 4, None)
     except struct.error as exc:

@@ -14,7 +14,7 @@ import numpy.typing as npt
 
 from hydroexo_sim.model import ExoModel
 
-from .urdf import JOINTS, TreeJoint, kinematic_tree
+from .urdf import BACK_PLATE_FRAME, JOINTS, WORLD_FRAME, TreeJoint, kinematic_tree
 
 __all__ = ["Transform", "joint_values", "frame_transforms", "compose"]
 
@@ -52,9 +52,12 @@ def _moved(tj: TreeJoint, value: float) -> Transform:
 
 
 def frame_transforms(model: ExoModel, q: npt.ArrayLike) -> list[Transform]:
-    """Every parent → child transform of the URDF at posture ``q`` (fixed joints included), parents first."""
+    """Every parent → child transform of the URDF at posture ``q`` (fixed joints included), parents
+    first, then ``back_plate``: the wrench's frame, at the contact x_e with the world's axes."""
     values = joint_values(model, q)
-    return [_moved(tj, values.get(tj.name, 0.0)) for tj in kinematic_tree(model.params)]
+    x_e = model.contact_pose(q)
+    return [_moved(tj, values.get(tj.name, 0.0)) for tj in kinematic_tree(model.params)] + [
+        Transform(WORLD_FRAME, BACK_PLATE_FRAME, float(x_e[0]), float(x_e[1]), 0.0)]
 
 
 def compose(transforms: list[Transform], root: str = "world") -> dict[str, tuple[float, float, float]]:

@@ -3,8 +3,10 @@
 Frames follow MODEL.md §1: ``world`` (x forward, y up, z out of the sagittal plane), ``foot``
 fixed to it with its x axis along φ_0 = π, and one frame per link whose x axis runs along the link
 (φ1, φ2, φ3) from its proximal joint; joints turn about z, counter-clockwise positive, so the
-URDF's joint positions are the model's q. ``back_plate`` (the F/T sensor, the frame of
-/hydroexo/wrench) sits L_c up the trunk. Each cylinder is a passive pivot on its proximal mount B_i
+URDF's joint positions are the model's q. ``back_plate_link`` (the plate) sits L_c up the trunk;
+``back_plate``, the frame of /hydroexo/wrench, is at the same point with the world's axes (the
+wrench is given in world axes, MODEL.md §3), so it is a transform from ``world`` (:mod:`.scene`),
+not a link. Each cylinder is a passive pivot on its proximal mount B_i
 and a prismatic rod whose value is the cylinder length ℓ_i, reaching the distal mount A_i
 (:func:`hydroexo_sim.model.equations.cylinder_mounts`); their values come with the transforms of
 :mod:`.scene` (a robot_state_publisher given only q would leave them at zero).
@@ -23,10 +25,13 @@ import numpy as np
 from hydroexo_sim.model import ExoModel, ExoParams
 
 __all__ = ["TreeJoint", "kinematic_tree", "JOINTS", "LINKS", "CYLINDER_LINK", "WORLD_FRAME", "BACK_PLATE_FRAME",
-           "TRUNK_VISUAL_LENGTH_M", "cylinder_visual_lengths", "urdf_xml"]
+           "PLATE_LINK", "TRUNK_VISUAL_LENGTH_M", "cylinder_visual_lengths", "urdf_xml"]
 
 WORLD_FRAME = "world"  # = hydroexo_control.ros.topics.WORLD_FRAME (this package has no ROS import)
-BACK_PLATE_FRAME = "back_plate"  # = topics.WRENCH_FRAME: the F/T sensor's frame
+#: = topics.WRENCH_FRAME: the F/T sensor's frame, at the contact with the WORLD's axes (the wrench's
+#: components are world axes, MODEL.md §3); not a URDF link, a transform of its own (scene.py)
+BACK_PLATE_FRAME = "back_plate"
+PLATE_LINK = "back_plate_link"  # the plate itself, turned with the trunk
 JOINTS = ("ankle", "knee", "hip")
 LINKS = ("foot", "shank", "thigh", "upper_body")  # LINKS[i] is joint i's proximal link, LINKS[i + 1] its distal
 #: cylinder i sits on link CYLINDER_LINK[i] (proximal, its mount B_i) and acts on LINKS[i + 1]
@@ -58,7 +63,7 @@ def kinematic_tree(p: ExoParams) -> list[TreeJoint]:
     tree = [TreeJoint("foot_fixed", "fixed", WORLD_FRAME, "foot", yaw=math.pi)]
     tree += [TreeJoint(j, "revolute" if j == "knee" else "continuous", LINKS[i], LINKS[i + 1], offsets[j])
              for i, j in enumerate(JOINTS)]  # the model limits only the knee, to (0, π)
-    tree.append(TreeJoint("back_plate_fixed", "fixed", "upper_body", BACK_PLATE_FRAME, p.L_c))
+    tree.append(TreeJoint("back_plate_fixed", "fixed", "upper_body", PLATE_LINK, p.L_c))
     for i, j in enumerate(JOINTS):
         tree.append(TreeJoint(f"{j}_cylinder_pivot", "continuous", CYLINDER_LINK[i], f"{j}_cylinder_barrel",
                               offsets[j] - float(p.mount_b[i])))
@@ -109,9 +114,10 @@ def urdf_xml(p: ExoParams, name: str = "hydroexo") -> str:
     foot_len = float(p.mount_b[0]) + 0.05
     inertia = {"shank": (p.m_s, p.L_Gs, p.h_Gs, p.I_s), "thigh": (p.m_t, p.L_Gt, p.h_Gt, p.I_t),
                "upper_body": (p.m_ub, p.L_Gub, p.h_Gub, p.I_ub)}
-    body = {"foot": f'<visual>{_origin(-foot_len / 2 + 0.05, -0.04)}<geometry><box size="{foot_len:.6g} 0.03 '
+    # the foot frame is turned by π: +0.04 in it is 0.04 below the ankle in the world
+    body = {"foot": f'<visual>{_origin(-foot_len / 2 + 0.05, 0.04)}<geometry><box size="{foot_len:.6g} 0.03 '
                     f'0.09"/></geometry>{_rgba("frame")}</visual>',
-            BACK_PLATE_FRAME: f'<visual>{_origin(0.0, -0.03)}<geometry><box size="0.16 0.02 0.2"/></geometry>'
+            PLATE_LINK: f'<visual>{_origin(0.0, -0.03)}<geometry><box size="0.16 0.02 0.2"/></geometry>'
                               f'{_rgba("plate")}</visual>'}
     for link, length in (("shank", p.L_s), ("thigh", p.L_t), ("upper_body", TRUNK_VISUAL_LENGTH_M)):
         body[link] = _rod_visual(length, _LINK_RADIUS_M, "frame") + _inertial(*inertia[link])
