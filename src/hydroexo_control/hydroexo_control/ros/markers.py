@@ -19,6 +19,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from hydroexo_sim.model import ExoModel
+from hydroexo_sim.model.equations import link_angles
 
 from ..visual import WORLD_FRAME, Transform, frame_transforms
 from ..visual.urdf import TRUNK_VISUAL_LENGTH_M, cylinder_visual_lengths
@@ -103,7 +104,7 @@ class LegMarkers:
     def __call__(self, s: SceneInput, stamp: Any) -> MarkerArray:
         """The scene at sample ``s``; ``stamp``: builtin_interfaces/Time of the markers' headers."""
         joints, a, b, _ = self.model.skeleton(s.q)
-        phi3 = float(np.pi + np.sum(s.q))
+        phi3 = float(link_angles(s.q)[2])  # the trunk's angle, MODEL.md §1
         hip, contact = joints[:, 2], joints[:, 3]
         shoulders = hip + TRUNK_VISUAL_LENGTH_M * np.array([math.cos(phi3), math.sin(phi3)])
         out = [self._line("leg", Marker.LINE_STRIP, "leg", (0.05, 0.0, 0.0), [*joints[:, :3].T, shoulders]),
@@ -144,12 +145,10 @@ class LegMarkers:
 def tf_message_cdr(typestore: Any, transforms: list[Transform], stamp_ns: int) -> bytes:
     """``tf2_msgs/msg/TFMessage`` (CDR bytes) of ``transforms`` at ``stamp_ns`` [ns]."""
     t = typestore.types
-    Time = t["builtin_interfaces/msg/Time"]
-    header = t["std_msgs/msg/Header"](stamp=Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000),
-                                      frame_id="")
+    stamp = t["builtin_interfaces/msg/Time"](sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
     msgs = []
     for tr in transforms:
-        h = t["std_msgs/msg/Header"](stamp=header.stamp, frame_id=tr.parent)
+        h = t["std_msgs/msg/Header"](stamp=stamp, frame_id=tr.parent)
         q = t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(tr.yaw / 2), w=math.cos(tr.yaw / 2))
         v = t["geometry_msgs/msg/Vector3"](x=float(tr.x), y=float(tr.y), z=0.0)
         msgs.append(t["geometry_msgs/msg/TransformStamped"](

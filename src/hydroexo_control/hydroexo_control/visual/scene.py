@@ -13,6 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hydroexo_sim.model import ExoModel
+from hydroexo_sim.model.equations import link_angles
 
 from .urdf import BACK_PLATE_FRAME, JOINTS, WORLD_FRAME, TreeJoint, kinematic_tree
 
@@ -35,7 +36,7 @@ def joint_values(model: ExoModel, q: npt.ArrayLike) -> dict[str, float]:
     angle on its proximal link [rad] and its length ℓ_i [m]."""
     q = np.asarray(q, dtype=float)
     _, a, b, length = model.skeleton(q)
-    phi = np.pi + np.concatenate(([0.0], np.cumsum(q)))  # φ_0 (the foot) .. φ_3, MODEL.md §1
+    phi = (math.pi, *link_angles(q))  # φ_0 (the foot) .. φ_3, MODEL.md §1
     out = {j: float(q[i]) for i, j in enumerate(JOINTS)}
     for i, j in enumerate(JOINTS):
         d = a[:, i] - b[:, i]

@@ -46,22 +46,19 @@ def link_angles(q: Expr) -> tuple[Expr, Expr, Expr]:
     return phi1, phi2, phi3
 
 
-def contact_pose(p: ExoParams, q: Expr) -> Expr:
-    """x_e = [p_x, p_y, φ3] of the back-plate contact (m, m, rad), MODEL.md §3."""
-    phi1, phi2, phi3 = link_angles(q)
-    px = p.L_s * ca.cos(phi1) + p.L_t * ca.cos(phi2) + p.L_c * ca.cos(phi3)
-    py = p.L_s * ca.sin(phi1) + p.L_t * ca.sin(phi2) + p.L_c * ca.sin(phi3)
-    return ca.vertcat(px, py, phi3)
-
-
 def joint_positions(p: ExoParams, q: Expr) -> Expr:
-    """World positions (2×4) [m] of the ankle (the origin), knee, hip and back-plate contact, as
-    the columns, MODEL.md §1 and §3 (the contact's is the p_e of :func:`contact_pose`)."""
+    """World positions (2×4) [m] of the ankle (the origin), knee, hip and back-plate contact p_e,
+    as the columns: p_e = L_s e1 + L_t e2 + L_c e3, MODEL.md §1 and §3."""
     phi1, phi2, phi3 = link_angles(q)
     knee = ca.vertcat(p.L_s * ca.cos(phi1), p.L_s * ca.sin(phi1))
     hip = knee + ca.vertcat(p.L_t * ca.cos(phi2), p.L_t * ca.sin(phi2))
     contact = hip + ca.vertcat(p.L_c * ca.cos(phi3), p.L_c * ca.sin(phi3))
     return ca.horzcat(ca.DM.zeros(2), knee, hip, contact)
+
+
+def contact_pose(p: ExoParams, q: Expr) -> Expr:
+    """x_e = [p_x, p_y, φ3] of the back-plate contact (m, m, rad), MODEL.md §3."""
+    return ca.vertcat(joint_positions(p, q)[:, 3], link_angles(q)[2])
 
 
 def distal_mount_angle(p: ExoParams) -> Expr:
