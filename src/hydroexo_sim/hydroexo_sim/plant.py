@@ -11,6 +11,7 @@ control period, compiled into one CasADi function from :mod:`hydroexo_control.mo
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -28,7 +29,7 @@ from .model.params import ExoParams
 from .signals import Disturbance
 
 __all__ = ["HydraulicExoPlant", "HydraulicEvents", "PlantDisturbances", "PlantFault", "MeasurementNoise", "PlantTruth",
-           "with_substeps"]
+           "with_substeps", "fault_cause"]
 
 
 _HUMAN_BLOCK = 100  # control periods of human motion per call: as cheap per step as 1000 (0.5 µs), and
@@ -103,6 +104,28 @@ def _physical(p, x, V1, V2, arm):
     q2 = x[1]
     tests = ca.vertcat(ca.fabs(x) < ca.inf, V1 > 0, V2 > 0, arm > 0, q2 > 0, q2 < math.pi)
     return ca.mmin(tests)
+
+
+def fault_cause(model: ExoModel, x: np.ndarray, cylinders: np.ndarray | None = None) -> str | None:
+    """Why the state x (12) is non-physical, or None: not finite, a chamber volume ≤ 0, the knee
+    outside (0, π), a cylinder past its dead point. ``cylinders`` = [V1, V2, h] (9,) at x if known."""
+    if not np.all(np.isfinite(x)):
+        return "state is not finite (divergence)"
+    q = x[0:3]
+    if cylinders is None:
+        _, h, V1, V2 = model.cylinder_state(q)
+    else:
+        V1, V2, h = cylinders[0:3], cylinders[3:6], cylinders[6:9]
+    for name, vol in (("V1", V1), ("V2", V2)):
+        bad = np.flatnonzero(vol <= 0.0)
+        if bad.size:
+            return f"chamber volume {name} of joint {bad[0]} = {vol[bad[0]]:.3g} m^3 is not positive"
+    if not (0.0 < q[1] < math.pi):
+        return f"knee angle q2 = {q[1]:.4f} rad left the knee-flexed workspace (0, π)"
+    bad = np.flatnonzero(h <= 0.0)
+    if bad.size:
+        return f"cylinder {bad[0]} passed its dead point (moment arm {h[bad[0]]:.4g} m/rad)"
+    return None
 
 
 class HydraulicEvents:
@@ -422,23 +445,9 @@ class HydraulicExoPlant:
         Runs when the state is set, and after a step only if the step's compiled copy of these
         tests (:func:`_physical`) failed.
         """
-        x = self._x
-        if not np.all(np.isfinite(x)):
-            self._raise("state is not finite (divergence)")
-        q = x[0:3]
-        if cylinders is None:
-            _, h, V1, V2 = self.model.cylinder_state(q)
-        else:
-            V1, V2, h = cylinders[0:3], cylinders[3:6], cylinders[6:9]
-        for name, vol in (("V1", V1), ("V2", V2)):
-            bad = np.flatnonzero(vol <= 0.0)
-            if bad.size:
-                self._raise(f"chamber volume {name} of joint {bad[0]} = {vol[bad[0]]:.3g} m^3 is not positive")
-        if not (0.0 < q[1] < math.pi):
-            self._raise(f"knee angle q2 = {q[1]:.4f} rad left the knee-flexed workspace (0, π)")
-        bad = np.flatnonzero(h <= 0.0)
-        if bad.size:
-            self._raise(f"cylinder {bad[0]} passed its dead point (moment arm {h[bad[0]]:.4g} m/rad)")
+        cause = fault_cause(self.model, self._x, cylinders)
+        if cause is not None:
+            self._raise(cause)
 
     # ------------------------------------------------------------------ outputs
     def truth(self) -> PlantTruth:
@@ -454,15 +463,71 @@ class HydraulicExoPlant:
             self._truth_key = key
         return self._truth
 
+    def _human_block(self, b: int) -> np.ndarray:
+        """x_h (3, _HUMAN_BLOCK, 2·substeps + 1) at the RK4 stage times of steps b·_HUMAN_BLOCK onwards."""
+        ks = np.arange(b * _HUMAN_BLOCK, (b + 1) * _HUMAN_BLOCK)
+        times = ((self._t0 + ks * self.dt)[:, None] + self._offsets[None, :]).ravel()
+        return self.human.sample(times).reshape(3, _HUMAN_BLOCK, self._offsets.size)
+
     def _human_samples(self, k: int) -> np.ndarray:
         """x_h (3, 2·substeps + 1) at the RK4 stage times of step k, from blocks computed in one call."""
         b = k // _HUMAN_BLOCK
         if self._block_index != (b, id(self.human), self._t0):
-            ks = np.arange(b * _HUMAN_BLOCK, (b + 1) * _HUMAN_BLOCK)
-            times = ((self._t0 + ks * self.dt)[:, None] + self._offsets[None, :]).ravel()
-            self._block = self.human.sample(times).reshape(3, _HUMAN_BLOCK, self._offsets.size)
+            self._block = self._human_block(b)
             self._block_index = (b, id(self.human), self._t0)
         return self._block[:, k % _HUMAN_BLOCK, :]
+
+    # ------------------------------------------------------------------ the step as data (fused loops)
+    def step_function(self) -> ca.Function:
+        """The period's step as a CasADi function (the VM form of what :meth:`step` runs compiled):
+        packed input [x (12), u (3), β (7), runtime parameters, events, vec(W)] -> [x_next (12),
+        V1, V2, h (9), x_e (3), physical, events]; see :func:`_rk4_step_function`."""
+        return _rk4_step_function(self.model, self.substeps, self.dt)
+
+    def step_constants(self) -> np.ndarray:
+        """The machine's runtime parameters as :meth:`step_function` takes them."""
+        return self._inputs[_PARAMS].copy()
+
+    def stage_inputs(self, k0: int, count: int) -> np.ndarray:
+        """(count, (2·substeps + 1)·15): vec(W) of steps k0 .. k0 + count − 1 from the current
+        reset, as :meth:`step` builds it (rows [x_h (3), D̃ (12)] per RK4 stage time)."""
+        n_stage = self._offsets.size
+        W = np.zeros((count, n_stage, 15))
+        ks = np.arange(k0, k0 + count)
+        times = (self._t0 + ks * self.dt)[:, None] + self._offsets[None, :]
+        if hasattr(self.human, "sample"):
+            for b in range(k0 // _HUMAN_BLOCK, (k0 + count - 1) // _HUMAN_BLOCK + 1):
+                lo, hi = max(k0, b * _HUMAN_BLOCK), min(k0 + count, (b + 1) * _HUMAN_BLOCK)
+                block = self._human_block(b)
+                W[lo - k0:hi - k0, :, 0:3] = block[:, lo - b * _HUMAN_BLOCK:hi - b * _HUMAN_BLOCK, :].transpose(1, 2, 0)
+        else:
+            W[:, :, 0:3] = np.array([[np.asarray(self.human(s)) for s in row] for row in times])
+        if not self._quiet:
+            W[:, :, 3:15] = self.disturbances.sample_many(times.ravel()).reshape(count, n_stage, 12)
+        return W.reshape(count, n_stage * 15)
+
+    def step_betas(self, k0: int, count: int) -> np.ndarray:
+        """(count, 7): the β :meth:`step` uses over steps k0 .. k0 + count − 1 (the load change)."""
+        out = np.tile(self.model.beta, (count, 1))
+        if self.load_change is not None:
+            t = self._t0 + np.arange(k0, k0 + count) * self.dt
+            out[t >= self.load_change[0] - 1e-9 * self.dt] = self.load_change[1]
+        return out
+
+    def noise_generator(self) -> np.random.Generator:
+        """A copy of the generator :meth:`measure` draws its noise from, in its current state (the
+        next draws are those of the next :meth:`measure`)."""
+        return copy.deepcopy(self._rng)
+
+    def noise_draws(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """(count, 15): the noise :meth:`measure` adds at ``count`` successive samples, drawn from
+        ``rng`` in its order ([q, q̇, P1, P2, F_hm], 3 each); zeros when the noise is zero."""
+        n = self.noise
+        if n.is_zero:
+            return np.zeros((count, 15))
+        std = np.repeat([n.q_rad, n.qd_rad_per_s, n.pressure_Pa, n.pressure_Pa, 0.0], 3)
+        std[12:15] = [n.force_N, n.force_N, n.torque_N_m]
+        return std * rng.standard_normal((count, 15))
 
     def interaction_wrench(self) -> np.ndarray:
         """F_hm = K (x_h − x_e) + D̃1 at the current time (3,) [N, N, N m], noise-free."""

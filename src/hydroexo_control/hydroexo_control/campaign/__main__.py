@@ -12,6 +12,7 @@ engine failed, 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as dt
 import json
 import os
@@ -42,6 +43,9 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--out", type=Path, help="results folder (default results/campaigns/<name>)")
     ap.add_argument("--resume", action="store_true", help="continue the campaign in --out: run what is missing")
     ap.add_argument("--quiet", action="store_true", help="no progress line")
+    ap.add_argument("--engine", choices=("compiled", "objects"), default="compiled",
+                    help="each run's loop: compiled (the fused closed loop in C, default) or objects (the "
+                         "controller objects sample by sample, as the ROS nodes run them; the same metrics)")
     return ap.parse_args(argv)
 
 
@@ -156,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     engine: Any = None
     try:
         spec = load_campaign(args.spec).with_options(args.samples, args.seed, args.duration)
-        tasks = build_tasks(spec)
+        tasks = [dataclasses.replace(t, engine=args.engine) for t in build_tasks(spec)]
         out = _results_dir(spec, args)
         pairs = list(dict.fromkeys(t.pair for t in tasks))
         if args.scheduler:
@@ -204,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     progress.update({}, final=True)
     wall = time.monotonic() - t0
     ran = len(store.rows) - (len(tasks) - len(todo))
-    extra = {"engine": engine.describe(), "wall_time_s": wall, "runs_this_session": ran,
+    extra = {"engine": engine.describe(), "loop": args.engine, "wall_time_s": wall, "runs_this_session": ran,
              "runs_per_s": ran / wall if wall > 0 else None, "complete": len(store.done) >= len(tasks),
              "interrupted": code == ExitCode.INTERRUPTED}
     summary = finish(spec, out, pairs, extra)

@@ -56,6 +56,7 @@ class RunTask:
     source: str            # for error messages
     series_fields: tuple = ()
     series_step: float = 0.01
+    engine: str = "compiled"  # the run's loop: "compiled" (fused, C) or "objects" (the reference)
 
 
 def _set(data: dict, keys: tuple, draw: Any, apply: str, where: str) -> None:
@@ -206,7 +207,7 @@ def run_task(task: RunTask) -> dict:
         gains = ControllerGains.from_dict(task.gains, "gains")
         nominal = ExoModel(ExoParams.from_dict(task.model, "model"))
         machine = nominal if task.machine == task.model else ExoModel(ExoParams.from_dict(task.machine, "plant"))
-        result = simulate(scenario, spec, gains, nominal, machine=machine)
+        result = simulate(scenario, spec, gains, nominal, machine=machine, engine=task.engine)
         metrics = dict(result.metrics)
         fault_state = metrics.pop("fault_state", None)
         for k in META:

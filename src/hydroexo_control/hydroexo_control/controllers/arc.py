@@ -35,14 +35,15 @@ import numpy as np
 from hydroexo_sim.interfaces import Measurements
 from hydroexo_sim.model import ExoModel
 from hydroexo_sim.model import equations as eq
-from hydroexo_sim.model.codegen import BufferedFunction, compiled
+from hydroexo_sim.model.codegen import BufferedFunction
 from hydroexo_sim.model.exo_model import _geometry_key
 
 from .differentiator import DesiredTrajectory
 from .gains import N_THETA_Q, ArcGains
-from .types import LowLevelOutput, saturate
+from .law import Law, LawEvaluator, Layout, compiled_packed, projected_euler_step_expr, saturate_expr
+from .types import LowLevelOutput
 
-__all__ = ["ArcController", "nominal_theta_q", "ArcKernel"]
+__all__ = ["ArcController", "nominal_theta_q", "ArcKernel", "arc_law"]
 
 # Layout of the packed gain vector (kernel input "gains").
 _GAIN_LAYOUT = (("k2", 3), ("k3", 3), ("k4", 3), ("ko1", 3), ("ko2", 3), ("ks3", 1), ("ks4", 1), ("kos", 1),
@@ -66,16 +67,6 @@ def pack_gains(g: ArcGains) -> np.ndarray:
               "kos": g.kos, "g3": g.g3, "g4": g.g4, "d4": g.d4, "gamma": g.gamma, "gamma_o": g.gamma_o,
               "beta_e_min": g.beta_e_bounds[0], "kq_floor_fraction": g.min_valve_gain_fraction}
     return np.concatenate([np.atleast_1d(np.asarray(values[k], dtype=float)) for k, _ in _GAIN_LAYOUT])
-
-
-def _projected_euler_step(theta: eq.Expr, rate: eq.Expr, dt: eq.Expr, lo: eq.Expr, hi: eq.Expr,
-                          adapted: eq.Expr) -> eq.Expr:
-    """CasADi twin of :func:`.projection.projected_euler_step` (clip(θ + dt·rate, lo, hi), the form
-    with Proj folded into the clip), applied where ``adapted``; elsewhere θ stays. The clip is
-    written with if_else, not fmin/fmax, so that a NaN propagates as it does in numpy."""
-    new = theta + dt * rate
-    clipped = ca.if_else(new < lo, lo, ca.if_else(new > hi, hi, new))
-    return ca.if_else(adapted, clipped, theta)
 
 
 class ArcKernel:
@@ -166,8 +157,8 @@ class ArcKernel:
 
         # ---------------- the next sample: forward Euler; projected steps (34), (26) of the adapted entries
         y_rate = v + g["ko1"] * e_o1
-        theta_next = _projected_euler_step(th, theta_rate, dt, lo, hi, g["gamma"] > 0)
-        theta_o_next = _projected_euler_step(tho, theta_o_rate, dt, lo, hi, g["gamma_o"] > 0)
+        theta_next = projected_euler_step_expr(th, theta_rate, dt, lo, hi, g["gamma"] > 0)
+        theta_o_next = projected_euler_step_expr(tho, theta_o_rate, dt, lo, hi, g["gamma_o"] > 0)
 
         ins = [q, qd, y, v, p1, p2, f, xi, th, tho, gp, dt, lo, hi]
         names = ["q", "qd", "y", "v", "p1", "p2", "f_hm", "xi", "theta", "theta_o", "gains", "dt", "theta_lo",
@@ -178,21 +169,25 @@ class ArcKernel:
                     y_next=y + dt * y_rate, v_next=v + dt * ydd_r, theta_next=theta_next, theta_o_next=theta_o_next)
         self.kernel = ca.Function("arc_kernel", ins, [outs[k] for k in _OUTPUTS + _NEXT], names,
                                   list(_OUTPUTS + _NEXT))
-        # the same computation with all inputs stacked into one vector and all outputs into another:
-        # a CasADi call from Python costs ~5 µs per argument, so this is what runs every tick
-        X = ca.SX.sym("inputs", sum(a.numel() for a in ins))
-        parts, o = [], 0
-        for a in ins:
-            parts.append(X[o:o + a.numel()])
-            o += a.numel()
-        packed = ca.vertcat(*[outs[k] for k in _OUTPUTS + _NEXT])
-        self.kernel_packed_vm = ca.Function("arc_kernel_packed", [X], [ca.substitute([packed], ins, parts)[0]],
-                                            ["inputs"], ["outputs"])
-        self.kernel_packed = compiled(self.kernel_packed_vm)  # C when a compiler is there; same graph
+        # the law: state [y, ẏ_r, θ̂_q, θ̄_q], inputs [measurements, ξ], parameters [gains, t_s, bounds,
+        # u_max]; outputs the diagnostics, then the saturated command (what runs every tick)
+        u_max = S("u_max")
+        u_cmd, saturated = saturate_expr(u, u_max)
+        diag = {k: outs[k] for k in _OUTPUTS} | {"u_cmd": u_cmd, "saturated": saturated}
+        layouts = [Layout(tuple((name, a.numel()) for name, a in group)) for group in
+                   ((("y", y), ("v", v), ("theta", th), ("theta_o", tho)),
+                    (("q", q), ("qd", qd), ("p1", p1), ("p2", p2), ("f_hm", f), ("xi", xi)),
+                    (("gains", gp), ("dt", dt), ("theta_lo", lo), ("theta_hi", hi), ("u_max", u_max)))]
+        out_layout = Layout(tuple((k, e.numel()) for k, e in diag.items()))
+        step = ca.Function("arc", [ca.vertcat(y, v, th, tho), ca.vertcat(q, qd, p1, p2, f, xi),
+                                   ca.vertcat(gp, dt, lo, hi, u_max)],
+                           [ca.vertcat(outs["y_next"], outs["v_next"], theta_next, theta_o_next),
+                            ca.vertcat(*diag.values())], ["state", "inputs", "params"], ["next_state", "outputs"])
+        self.law = Law("arc", layouts[0], layouts[1], layouts[2], out_layout, step)
+        # the packed law, its VM and its C form (tests hold both equal)
+        self.kernel_packed_vm = self.law.packed()
+        self.kernel_packed = compiled_packed(self.law)  # C when a compiler is there; same graph
         self.kernel_fast = BufferedFunction(self.kernel_packed)
-        sizes = [outs[k].numel() for k in _OUTPUTS + _NEXT]
-        offsets = np.cumsum([0] + sizes)
-        self.slices = {k: slice(int(offsets[i]), int(offsets[i + 1])) for i, k in enumerate(_OUTPUTS + _NEXT)}
         p_ins = [q, v, xi, th, f, gp]
         p_names = ["q", "v", "xi", "theta", "f_hm", "gains"]
         self.p_ld = ca.Function("P_Ld", p_ins, [P_Ld], p_names, ["P_Ld"])
@@ -211,56 +206,106 @@ def arc_kernel(model: ExoModel) -> ArcKernel:
     return _KERNELS[key]
 
 
+def arc_law(model: ExoModel) -> Law:
+    """C2/C3 of (14)–(35) with the command saturation for ``model``'s geometry, as a :class:`~.law.Law`
+    (gains, bounds and β̂ are parameters or state: one compiled law per geometry)."""
+    return arc_kernel(model).law
+
+
 class ArcController:
     """C3 (adaptive) or C2 (``gains.without_adaptation()``) for the three joints.
 
     State: observer (y, ẏ_r), θ̂_q (controller), θ̄_q (observer). ``update`` uses only the
     measurements (q, q̇ from the encoder, P1, P2, F_hm) and the desired trajectory ξ of (13).
+    The per-sample step is :func:`arc_law`.
     """
 
     def __init__(self, model: ExoModel, gains: ArcGains, dt: float):
         self.model, self.gains, self.dt = model, gains, float(dt)
         self._adaptive = gains.adaptive
         self.name = "c3" if self._adaptive else "c2"
-        self._k = arc_kernel(model)
-        self._gains = pack_gains(gains)
+        self.law = arc_law(model)
+        self._ev = LawEvaluator(self.law)
         self.theta_nominal = nominal_theta_q(model)
         self.lo, self.hi = gains.theta_bounds(self.theta_nominal)
-        # the kernel inputs that never change: gains, dt, θ bounds
-        self._constants = np.concatenate([self._gains, [self.dt], self.lo, self.hi])
-        self._diagnostics = [(k, self._k.slices[k]) for k in _OUTPUTS]
-        self._next = [self._k.slices[k] for k in _NEXT]
         self.u_max = model.params.u_max
-        self.theta = self.theta_nominal.copy()
-        self.theta_o = self.theta_nominal.copy()
-        self.y = np.zeros(3)
-        self.v = np.zeros(3)
+        self._ev.params[:] = self.law.params.pack({"gains": pack_gains(gains), "dt": self.dt, "theta_lo": self.lo,
+                                                   "theta_hi": self.hi, "u_max": self.u_max})
+        self._s = self.law.state.slices
+        self._diagnostics = [(k, self.law.outputs.slices[k]) for k in _OUTPUTS]
+        self._u, self._sat = self.law.outputs.slices["u_cmd"], self.law.outputs.slices["saturated"]
         self.saturation_count = 0
+        self._set(np.zeros(3), np.zeros(3), self.theta_nominal, self.theta_nominal)
+
+    def _set(self, y: np.ndarray, v: np.ndarray, theta: np.ndarray, theta_o: np.ndarray) -> None:
+        st, sl = self._ev.state, self._s
+        st[sl["y"]], st[sl["v"]], st[sl["theta"]], st[sl["theta_o"]] = y, v, theta, theta_o
+
+    @property
+    def y(self) -> np.ndarray:
+        """Observer position y [rad] (a copy)."""
+        return self._ev.state[self._s["y"]].copy()
+
+    @y.setter
+    def y(self, value: np.ndarray) -> None:
+        self._ev.state[self._s["y"]] = value
+
+    @property
+    def v(self) -> np.ndarray:
+        """Observer velocity ẏ_r [rad/s] (a copy)."""
+        return self._ev.state[self._s["v"]].copy()
+
+    @v.setter
+    def v(self, value: np.ndarray) -> None:
+        self._ev.state[self._s["v"]] = value
+
+    @property
+    def theta(self) -> np.ndarray:
+        """θ̂_q (17,) of the controller for the next sample (a copy)."""
+        return self._ev.state[self._s["theta"]].copy()
+
+    @theta.setter
+    def theta(self, value: np.ndarray) -> None:
+        self._ev.state[self._s["theta"]] = value
+
+    @property
+    def theta_o(self) -> np.ndarray:
+        """θ̄_q (17,) of the observer for the next sample (a copy)."""
+        return self._ev.state[self._s["theta_o"]].copy()
+
+    @theta_o.setter
+    def theta_o(self, value: np.ndarray) -> None:
+        self._ev.state[self._s["theta_o"]] = value
+
+    @property
+    def state(self) -> np.ndarray:
+        """The law's packed state (a view): [y, ẏ_r, θ̂_q, θ̄_q]."""
+        return self._ev.state
+
+    @property
+    def params(self) -> np.ndarray:
+        """The law's packed parameters (a view): [gains, t_s, θ bounds, u_max]."""
+        return self._ev.params
 
     def reset(self, meas: Measurements) -> None:
         """Observer at y = q(0), ẏ_r = 0; estimates at the nominal (no-load) values (MODEL.md §7)."""
-        self.y = np.asarray(meas.q, dtype=float).copy()
-        self.v = np.zeros(3)
-        self.theta = self.theta_nominal.copy()
-        self.theta_o = self.theta_nominal.copy()
+        self._set(np.asarray(meas.q, dtype=float), np.zeros(3), self.theta_nominal, self.theta_nominal)
         self.saturation_count = 0
 
     def restart(self, meas: Measurements) -> None:
         """Bumpless restart mid-run (after an outage): the observer at the measured y = q, ẏ_r = q̇;
         the estimates θ̂_q, θ̄_q are kept (they are the machine's, not the moment's)."""
-        self.y = np.asarray(meas.q, dtype=float).copy()
-        self.v = np.asarray(meas.qd, dtype=float).copy()
+        st, sl = self._ev.state, self._s
+        st[sl["y"]], st[sl["v"]] = meas.q, meas.qd
 
     def update(self, t: float, meas: Measurements, ref: DesiredTrajectory) -> LowLevelOutput:
-        x = np.concatenate([meas.q, meas.qd, self.y, self.v, meas.p1, meas.p2, meas.f_hm,
-                            ref.q, ref.qd, ref.qdd, ref.qddd, self.theta, self.theta_o, self._constants])
-        packed = self._k.kernel_fast(x)
+        ev = self._ev
+        v_now = ev.state[self._s["v"]].copy()
+        ev.inputs[:] = np.concatenate([meas.q, meas.qd, meas.p1, meas.p2, meas.f_hm, ref.q, ref.qd, ref.qdd,
+                                       ref.qddd])
+        packed = ev.step().copy()  # the observer and the estimates move to the next sample (projected steps)
         o = {k: packed[sl] for k, sl in self._diagnostics}
-        o["observer_velocity"] = self.v
-        u, sat = saturate(o["u"], self.u_max)
+        o["observer_velocity"] = v_now
+        sat = packed[self._sat] != 0.0
         self.saturation_count += int(sat.any())
-        # the observer and the estimates at the next sample, from the kernel (projected steps included)
-        self.y, self.v, theta, theta_o = (packed[sl] for sl in self._next)
-        if self._adaptive:  # only the adapted entries move (Γ2, Γo diagonal)
-            self.theta, self.theta_o = theta, theta_o
-        return LowLevelOutput(t, u, o["u"], sat, o["z2"], o)
+        return LowLevelOutput(t, packed[self._u], o["u"], sat, o["z2"], o)

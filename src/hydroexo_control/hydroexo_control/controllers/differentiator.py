@@ -3,11 +3,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 import numpy.typing as npt
 from scipy.linalg import expm
 
-__all__ = ["DesiredTrajectory", "OutputDifferentiator", "quadruple_pole_gains"]
+from .law import Law, LawEvaluator
+
+__all__ = ["DesiredTrajectory", "OutputDifferentiator", "quadruple_pole_gains", "differentiator_law"]
 
 
 def quadruple_pole_gains(omega: float) -> np.ndarray:
@@ -34,6 +37,27 @@ class DesiredTrajectory:
         return np.stack([self.q, self.qd, self.qdd, self.qddd])
 
 
+def _differentiator_step(s: dict, u: dict, p: dict) -> tuple[dict, dict]:
+    """ξ(t_k) out; ξ(t_{k+1}) = A_d ξ + B0 q_m + B1 q̇_m, q̇_m the slope from the last input (0 at the first)."""
+    xi = ca.reshape(s["xi"], 3, 4).T  # rows ξ1..ξ4, columns the joints (stored row by row)
+    slope = ca.if_else(s["started"], (u["q_m"] - s["q_prev"]) / p["dt"], 0.0)
+    Ad = ca.reshape(p["Ad"], 4, 4).T
+    nxt = Ad @ xi + p["B0"] @ u["q_m"].T + p["B1"] @ slope.T
+    return ({"xi": ca.reshape(nxt.T, 12, 1), "q_prev": u["q_m"], "started": 1.0}, {"xi": s["xi"]})
+
+
+_LAW: list[Law] = []
+
+
+def differentiator_law() -> Law:
+    """Eq. (13) for three joints as a :class:`~.law.Law` (the discrete transition is a parameter)."""
+    if not _LAW:
+        _LAW.append(Law.build("differentiator", state=[("xi", 12), ("q_prev", 3), ("started", 1)],
+                              inputs=[("q_m", 3)], params=[("Ad", 16), ("B0", 4), ("B1", 4), ("dt", 1)],
+                              outputs=[("xi", 12)], body=_differentiator_step))
+    return _LAW[0]
+
+
 class OutputDifferentiator:
     """Eq. (13) for three joints, discretized exactly for a piecewise-linear input.
 
@@ -41,7 +65,8 @@ class OutputDifferentiator:
     b = [a1, a2, a3, a4]. Between samples q_m is extrapolated linearly from its last two samples
     (a causal, delay-free first-order hold): q_m(t_k + τ) = q_m,k + τ (q_m,k − q_m,k−1)/t_s. The
     transition over one period is the exact exponential of the system augmented with (q_m, q̇_m)
-    (Van Loan), so the discrete observer is (13) itself for that input.
+    (Van Loan), so the discrete observer is (13) itself for that input. The per-sample step is
+    :func:`differentiator_law`.
 
     Why not a zero-order hold: a held staircase adds a sawtooth of amplitude |q̇_m| t_s / 2 at
     1/t_s, which the high-gain estimates of the 2nd and 3rd derivative turn into a bias that is
@@ -65,40 +90,52 @@ class OutputDifferentiator:
         E = expm(aug * self.dt)
         self.A, self.b = A, a.copy()
         self.Ad, self.B0, self.B1 = E[:4, :4], E[:4, 4], E[:4, 5] if hold == "foh" else np.zeros(4)
-        # as columns: B0_col * q_m is np.outer(B0, q_m), number for number, without its overhead
-        self._B0_col, self._B1_col = self.B0[:, None].copy(), self.B1[:, None].copy()
-        self.xi = np.zeros((4, 3))
-        self._q_prev: np.ndarray | None = None
+        self.law = differentiator_law()
+        self._ev = LawEvaluator(self.law)
+        self._ev.params[:] = self.law.params.pack({"Ad": self.Ad, "B0": self.B0, "B1": self.B1, "dt": self.dt})
+        self._s = self.law.state.slices
 
     @classmethod
     def with_pole(cls, omega: float, dt: float, hold: str = "foh") -> OutputDifferentiator:
         return cls(quadruple_pole_gains(omega), dt, hold)
 
+    @property
+    def xi(self) -> np.ndarray:
+        """ξ (4, 3): rows ξ1..ξ4 (a view of the law's state)."""
+        return self._ev.state[self._s["xi"]].reshape(4, 3)
+
+    @property
+    def state(self) -> np.ndarray:
+        """The law's packed state (a view): [ξ (12), last q_m (3), started]."""
+        return self._ev.state
+
+    @property
+    def params(self) -> np.ndarray:
+        """The law's packed parameters (a view): [A_d (16), B0 (4), B1 (4), t_s]."""
+        return self._ev.params
+
     def reset(self, q_m0: npt.ArrayLike, qd_m0: npt.ArrayLike | None = None) -> None:
         """ξ1 = q_m(0), ξ2 = q̇_m(0) (0 unless given), ξ3 = ξ4 = 0 (MODEL.md §7; a restart
         mid-motion gives the current rate, so the reference does not jump)."""
-        self.xi = np.zeros((4, 3))
-        self.xi[0] = np.asarray(q_m0, dtype=float)
+        self._ev.state[:] = 0.0
+        xi = self.xi
+        xi[0] = np.asarray(q_m0, dtype=float)
         if qd_m0 is not None:
-            self.xi[1] = np.asarray(qd_m0, dtype=float)
-        self._q_prev = None
+            xi[1] = np.asarray(qd_m0, dtype=float)
 
     def fill(self, q_m: npt.ArrayLike, missed: int) -> None:
         """Advance through ``missed`` samples whose q_m never arrived, on the line from the last
         input to ``q_m`` (the next one), so that ξ stays in step with the sample clock. Skipping
         even one sample instead leaves ξ a period behind: the kink of q_m it then sees reaches
         ξ4 = q⃛_d, and the ARC law, as a burst to ±10 V (Set3)."""
-        if missed <= 0 or self._q_prev is None:
+        if missed <= 0 or not self._ev.state[self._s["started"]][0]:
             return
-        q_last, q_m = self._q_prev, np.asarray(q_m, dtype=float)
+        q_last, q_m = self._ev.state[self._s["q_prev"]].copy(), np.asarray(q_m, dtype=float)
         for j in range(1, missed + 1):
             self.update(0.0, q_last + (j / (missed + 1)) * (q_m - q_last))
 
     def update(self, t: float, q_m: npt.ArrayLike) -> DesiredTrajectory:
         """Output ξ(t_k), then advance to t_{k+1} with the input extrapolated from q_m(t_k)."""
-        q_m = np.asarray(q_m, dtype=float)
-        out = DesiredTrajectory(self.xi[0].copy(), self.xi[1].copy(), self.xi[2].copy(), self.xi[3].copy())
-        slope = np.zeros(3) if self._q_prev is None else (q_m - self._q_prev) / self.dt
-        self.xi = self.Ad @ self.xi + self._B0_col * q_m + self._B1_col * slope
-        self._q_prev = q_m
-        return out
+        self._ev.inputs[:] = q_m
+        xi = self._ev.step().reshape(4, 3)
+        return DesiredTrajectory(xi[0].copy(), xi[1].copy(), xi[2].copy(), xi[3].copy())

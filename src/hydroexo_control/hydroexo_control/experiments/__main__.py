@@ -1,7 +1,8 @@
 """python -m hydroexo_control.experiments --scenario set1|set2|set3|set4|all [...]
 
-Runs each scenario's controller combinations in-process (the objects the ROS nodes wrap), shows
-progress, prints a comparison table and the paper's claim check, and writes
+Runs each scenario's controller combinations in-process — by default as the fused closed loop
+compiled to C, with ``--engine objects`` as the controller objects the ROS nodes wrap (the same
+laws, the same metrics) — shows progress, prints a comparison table and the paper's claim check, and writes
 ``OUT/<scenario>/metrics.json``, ``timeseries.npz`` and the figures.
 """
 from __future__ import annotations
@@ -27,7 +28,7 @@ from hydroexo_sim.model.params import FLOW_LAWS
 from ..runs.metrics import add_load_change_metrics
 from ..runs.scenario import load_scenario, scenario_names
 from .claims import evaluate_claims
-from .runner import ProgressLine, scenario_gains, simulate
+from .runner import ENGINES, ProgressLine, prepare, scenario_gains, simulate
 
 __all__ = ["main", "run_scenarios"]
 
@@ -39,7 +40,7 @@ def _init_worker(q):
     _progress_queue = q
 
 
-def _worker(scenario, spec, model):
+def _worker(scenario, spec, model, engine):
     """Run one spec in a worker process, reporting progress through the shared queue."""
     last = [0.0]
 
@@ -52,7 +53,7 @@ def _worker(scenario, spec, model):
             except Exception:  # noqa: BLE001 - progress is best effort
                 pass
 
-    return simulate(scenario, spec, nominal=model, progress=report)
+    return simulate(scenario, spec, nominal=model, progress=report, engine=engine)
 
 
 def _fmt3(v, digits=3):
@@ -100,12 +101,15 @@ def _json_default(x):
 
 
 def run_scenarios(scenarios, out_dir: Path, jobs: int = 1, plots: bool = True, stream=sys.stderr,
-                  model: ExoModel | None = None) -> list[dict]:
+                  model: ExoModel | None = None, engine: str = "compiled") -> list[dict]:
     """Run every run of every scenario (``jobs`` processes); write each scenario's results as soon as
-    all its runs are done. ``model``: the machine (default ``config/exoskeleton.yaml``). Returns the
-    list of metrics dicts."""
+    all its runs are done. ``model``: the machine (default ``config/exoskeleton.yaml``); ``engine``:
+    one of :data:`~.runner.ENGINES`. Returns the list of metrics dicts."""
     nominal = model or ExoModel.default()
     tasks = [(s, spec) for s in scenarios for spec in s.runs]
+    if engine == "compiled":  # compile each fused loop once, here, before the workers fork
+        for s, spec in tasks:
+            prepare(s, spec, nominal=nominal)
     results = {s.name: {} for s in scenarios}
     written = []
 
@@ -125,7 +129,7 @@ def run_scenarios(scenarios, out_dir: Path, jobs: int = 1, plots: bool = True, s
     if jobs <= 1:
         for s, spec in tasks:
             r = simulate(s, spec, nominal=nominal,
-                         progress=ProgressLine(f"[{s.name}] {spec.label:<16}", s.duration, stream))
+                         progress=ProgressLine(f"[{s.name}] {spec.label:<16}", s.duration, stream), engine=engine)
             results[s.name][spec.label] = r
             if len(results[s.name]) == len(s.runs):
                 finish(s.name)
@@ -137,7 +141,7 @@ def run_scenarios(scenarios, out_dir: Path, jobs: int = 1, plots: bool = True, s
     tty = hasattr(stream, "isatty") and stream.isatty()
     last_print = 0.0
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker, initargs=(q,)) as pool:
-        futures = {pool.submit(_worker, s, spec, nominal): (s, spec) for s, spec in tasks}
+        futures = {pool.submit(_worker, s, spec, nominal, engine): (s, spec) for s, spec in tasks}
         pending = set(futures)
         try:
             while pending:
@@ -179,6 +183,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("results/experiments"), help="output folder")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes (default 2)")
     ap.add_argument("--no-plots", action="store_true", help="skip the figures")
+    ap.add_argument("--engine", choices=ENGINES, default="compiled",
+                    help="compiled: the fused closed loop in C (default); objects: the controller objects "
+                         "sample by sample, as the ROS nodes run them (the reference; same metrics)")
     ap.add_argument("--flow-law", choices=FLOW_LAWS, help="the plant's valve law, instead of the model file's "
                     "(valves.flow_law): orifice (MODEL.md §4) or paper_eq1 (eq. (1) as written)")
     args = ap.parse_args(argv)
@@ -201,7 +208,8 @@ def main(argv=None) -> int:
         return 2
     t0 = time.perf_counter()
     try:
-        run_scenarios(scenarios, args.out, jobs=max(1, args.jobs), plots=not args.no_plots, model=model)
+        run_scenarios(scenarios, args.out, jobs=max(1, args.jobs), plots=not args.no_plots, model=model,
+                      engine=args.engine)
     except KeyboardInterrupt:
         print("\ninterrupted: scenarios finished so far are written under " + str(args.out), file=sys.stderr)
         return 130

@@ -1,13 +1,15 @@
-"""Batch runner: one scenario run = plant + the same controller objects the ROS nodes wrap.
+"""Batch runner: one scenario run = plant + the same controller laws the ROS nodes wrap.
 
 The per-sample order is the ROS graph's: measure at t_k -> intent (q_m) -> motion (u) -> plant
-holds u over [t_k, t_k + t_s).
+holds u over [t_k, t_k + t_s). Two engines: the fused closed loop compiled to C (default) and the
+objects called one sample at a time (``engine="objects"``, what the nodes do), equal in every metric.
 """
 from __future__ import annotations
 
 import math
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 
 from hydroexo_sim import PlantFault
@@ -15,8 +17,14 @@ from hydroexo_sim.model import ExoModel, WorkspaceError
 
 from ..controllers import ArcController, ControllerGains, nominal_theta_q
 from ..runs import RunRecord, RunSpec, Scenario, build_rig, hydraulics_metrics, run_metrics, scenario_gains
+from ..runs.fused import fused_chunk, run_fused
 
-__all__ = ["RunResult", "ProgressLine", "simulate"]
+__all__ = ["RunResult", "ProgressLine", "simulate", "prepare", "ENGINES"]
+
+#: how a run is executed: "compiled" — the fused closed loop in C (:mod:`..runs.fused`), the
+#: default; "objects" — the controller objects and the plant called per sample, as the ROS nodes
+#: call them (the reference)
+ENGINES = ("compiled", "objects")
 
 
 @dataclass
@@ -52,11 +60,59 @@ class ProgressLine:
 
 
 def simulate(scenario: Scenario, spec: RunSpec, gains: ControllerGains | None = None,
-             nominal: ExoModel | None = None, progress=None, machine: ExoModel | None = None) -> RunResult:
+             nominal: ExoModel | None = None, progress=None, machine: ExoModel | None = None,
+             engine: str = "compiled") -> RunResult:
     """Run one controller combination of ``scenario`` for its duration; a plant fault ends the run
     (``stable`` False in the metrics) — nothing is raised for a fault of the closed loop.
-    ``nominal`` is the controllers' design model, ``machine`` the true one (default: the same)."""
+    ``nominal`` is the controllers' design model, ``machine`` the true one (default: the same).
+    ``engine``: one of :data:`ENGINES`; both give the same metrics (a test holds them to 1e-9).
+    ``wall_time`` is the loop's alone (not the build, not a first compilation)."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     gains = gains or scenario_gains(scenario)
+    if engine == "compiled":
+        return _simulate_compiled(scenario, spec, gains, nominal, progress, machine)
+    return _simulate_objects(scenario, spec, gains, nominal, progress, machine)
+
+
+_WARNED: list[bool] = []
+
+
+def prepare(scenario: Scenario, spec: RunSpec, gains: ControllerGains | None = None,
+            nominal: ExoModel | None = None, machine: ExoModel | None = None) -> None:
+    """Compile the fused loop ``simulate`` will run for this run (cached in the process and on
+    disk): done before forking workers, so that each variant is compiled once."""
+    fused_chunk(build_rig(scenario, spec, gains or scenario_gains(scenario), nominal, machine))
+
+
+def _simulate_compiled(scenario: Scenario, spec: RunSpec, gains: ControllerGains, nominal: ExoModel | None,
+                       progress, machine: ExoModel | None) -> RunResult:
+    rig = build_rig(scenario, spec, gains, nominal, machine)
+    n = int(round(scenario.duration / gains.dt))
+    chunk = fused_chunk(rig)
+    if not chunk.native:  # no C compiler (or HYDROEXO_CODEGEN=0): the objects are faster than the VM
+        if not _WARNED:
+            warnings.warn("hydroexo: the fused loop is not compiled to C here; running the controller objects",
+                          RuntimeWarning, stacklevel=3)
+            _WARNED.append(True)
+        return _simulate_objects(scenario, spec, gains, nominal, progress, machine)
+    t0 = time.perf_counter()
+    res = run_fused(rig, scenario, n, progress, chunk)
+    wall = time.perf_counter() - t0
+    series = res.series
+    if progress is not None:
+        progress(series["t"][-1] if series["t"].size else 0.0, done=True)
+    adaptive_q = isinstance(rig.motion.low_level, ArcController)
+    metrics = run_metrics(scenario, spec, series, res.fault, nominal_theta_q(rig.nominal) if adaptive_q else None,
+                          res.saturation_count, hydraulics_metrics(res.events, rig.plant.model.params))
+    metrics["fault_state"] = res.fault_state
+    metrics["wall_time_s"] = wall
+    metrics["realtime_factor"] = (series["t"][-1] / wall) if wall > 0 and series["t"].size else None
+    return RunResult(scenario.name, spec, metrics, series, res.fault, wall)
+
+
+def _simulate_objects(scenario: Scenario, spec: RunSpec, gains: ControllerGains, nominal: ExoModel | None,
+                      progress, machine: ExoModel | None) -> RunResult:
     rig = build_rig(scenario, spec, gains, nominal, machine)
     plant, intent, motion = rig.plant, rig.intent, rig.motion
     n = int(round(scenario.duration / gains.dt))

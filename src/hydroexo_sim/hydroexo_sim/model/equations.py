@@ -11,6 +11,7 @@ All functions take CasADi symbols (``SX``/``MX``) or numbers and the frozen
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import casadi as ca
@@ -18,7 +19,7 @@ import casadi as ca
 from .params import ExoParams
 
 __all__ = [
-    "link_angles", "contact_pose", "joint_positions", "distal_mount_angle", "cylinder_mounts",
+    "link_angles", "contact_pose", "invkine", "wrap_angle", "joint_positions", "distal_mount_angle", "cylinder_mounts",
     "mass_matrix", "potential_energy", "gravity", "coriolis_matrix",
     "inverse_dynamics", "cylinder_length", "cylinder_displacement", "moment_arm", "chamber_volumes",
     "valve_flows", "orifice_flows", "relief_flow", "check_flow", "chamber_pressure_rates", "pressure_rates",
@@ -59,6 +60,30 @@ def joint_positions(p: ExoParams, q: Expr) -> Expr:
 def contact_pose(p: ExoParams, q: Expr) -> Expr:
     """x_e = [p_x, p_y, φ3] of the back-plate contact (m, m, rad), MODEL.md §3."""
     return ca.vertcat(joint_positions(p, q)[:, 3], link_angles(q)[2])
+
+
+def wrap_angle(a: Expr) -> Expr:
+    """a wrapped to [−π, π): (a + π) mod 2π − π with Python's floor modulo (fmod, then + 2π below 0)."""
+    two_pi = 2 * math.pi
+    r = ca.fmod(a + math.pi, two_pi)
+    return ca.if_else(r < 0, r + two_pi, r) - math.pi
+
+
+def invkine(p: ExoParams, x_e: Expr) -> tuple[Expr, Expr]:
+    """(q, reachable): the joint angles of the back-plate pose x_e [m, m, rad] on the knee-flexed
+    branch q2 ∈ (0, π) in closed form, and 1 where the hip point implied by x_e lies strictly inside
+    the reachable ring (|L_s − L_t|, L_s + L_t), else 0 (a non-finite x_e too); q is then that of
+    the nearest valid cosine 0 and must not be used. MODEL.md §1, §3."""
+    px, py, phi3 = x_e[0], x_e[1], x_e[2]
+    hx, hy = px - p.L_c * ca.cos(phi3), py - p.L_c * ca.sin(phi3)
+    c2 = (hx * hx + hy * hy - p.L_s**2 - p.L_t**2) / (2 * p.L_s * p.L_t)
+    reachable = ca.logic_and(c2 > -1.0, c2 < 1.0)  # NaN compares false: unreachable
+    c2 = ca.if_else(reachable, c2, 0.0)
+    q2 = ca.acos(c2)
+    phi1 = ca.atan2(hy, hx) - ca.atan2(p.L_t * ca.sin(q2), p.L_s + p.L_t * c2)
+    q1 = wrap_angle(phi1 - math.pi)
+    q3 = wrap_angle(phi3 - (phi1 + q2))
+    return ca.vertcat(q1, q2, q3), reachable
 
 
 def distal_mount_angle(p: ExoParams) -> Expr:

@@ -50,6 +50,8 @@ class _Compiled:
         F = ca.Function
         self.pose = F("contact_pose", [q], [xe, ca.jacobian(xe, q)])
         self.pose_only = F("contact_pose_only", [q], [xe])
+        q_ik, reachable = eq.invkine(p, xe_in := S("x_e", 3))
+        self.ik = F("invkine", [xe_in], [q_ik, reachable])
         self.skel = F("skeleton", [q], [eq.joint_positions(p, q), *eq.cylinder_mounts(p, q), eq.cylinder_length(p, q)])
         self.M = F("mass_matrix", [q, beta], [eq.mass_matrix(p, q, beta)])
         self.C = F("coriolis_matrix", [q, qd, beta], [eq.coriolis_matrix(p, q, qd, beta)])
@@ -79,8 +81,9 @@ _POSE_CHUNK = 1024  # postures per compiled call: one fixed size, so one compile
 class _Callers:
     """NumpyFunction wrappers of the per-sample functions of one :class:`_Compiled`."""
 
-    NAMES = ("pose", "skel", "M", "C", "G", "V", "reg", "cyl", "flows", "prates", "tau", "fd")
+    NAMES = ("pose", "ik", "skel", "M", "C", "G", "V", "reg", "cyl", "flows", "prates", "tau", "fd")
     pose: NumpyFunction
+    ik: NumpyFunction
     skel: NumpyFunction
     M: NumpyFunction
     C: NumpyFunction
@@ -191,21 +194,16 @@ class ExoModel:
         x_e = _vec3("x_e", x_e)
         if not np.all(np.isfinite(x_e)):
             raise WorkspaceError(f"invkine: x_e must be finite, got {x_e.tolist()}")
-        p = self.params
-        px, py, phi3 = x_e
-        hx, hy = px - p.L_c * math.cos(phi3), py - p.L_c * math.sin(phi3)
-        r2 = hx * hx + hy * hy
-        c2 = (r2 - p.L_s**2 - p.L_t**2) / (2 * p.L_s * p.L_t)
-        if not (-1.0 < c2 < 1.0):
-            r, lo, hi = math.sqrt(r2), abs(p.L_s - p.L_t), p.L_s + p.L_t
+        q, reachable = self._n.ik(x_e)  # equations.invkine: the one closed form (the intent law's too)
+        if reachable[0] != 1.0:
+            p = self.params
+            px, py, phi3 = x_e
+            r = math.hypot(px - p.L_c * math.cos(phi3), py - p.L_c * math.sin(phi3))
+            lo, hi = abs(p.L_s - p.L_t), p.L_s + p.L_t
             raise WorkspaceError(
                 f"invkine: hip at distance {r:.4f} m from the ankle is outside the reachable "
                 f"ring ({lo:.4f}, {hi:.4f}) m with the knee flexed (x_e = {x_e.tolist()})")
-        q2 = math.acos(c2)  # knee-flexed branch, q2 in (0, π)
-        phi1 = math.atan2(hy, hx) - math.atan2(p.L_t * math.sin(q2), p.L_s + p.L_t * c2)
-        q1 = (phi1 - math.pi + math.pi) % (2 * math.pi) - math.pi  # q1 = φ1 − π, wrapped to [−π, π)
-        q3 = (phi3 - (phi1 + q2) + math.pi) % (2 * math.pi) - math.pi
-        return np.array([q1, q2, q3])
+        return q
 
     # ---------------------------------------------------------------- rigid-body dynamics
     def mass_matrix(self, q: npt.ArrayLike, beta: npt.ArrayLike | None = None) -> np.ndarray:
