@@ -18,8 +18,13 @@ def test_quick_bench_reports_every_quantity(tmp_path, capsys):
     from hydroexo_control.experiments import load_scenario
 
     n_runs = sum(len(load_scenario(n).runs) for n in ("set1", "set2", "set3", "set4"))
-    assert len(res["batch"]["runs"]) == n_runs and res["batch"]["all_sets_wall_s"] > 0
-    assert all(r["realtime_factor"] > 0 for r in res["batch"]["runs"].values())
+    assert len(res["batch"]["runs"]) == n_runs
+    assert set(res["batch"]["all_sets_wall_s"]) == {"compiled", "objects"}
+    assert all(w > 0 for w in res["batch"]["all_sets_wall_s"].values())
+    for r in res["batch"]["runs"].values():
+        assert r["compiled"]["realtime_factor"] > 0 and r["objects"]["realtime_factor"] > 0 and r["speedup"] > 0
+    assert set(res["fused_period"]) == {"FARC+C1", "FARC+C2", "FARC+C3", "C2 (Set1)"}
+    assert all(v["median_us"] > 0 and v["n"] == 3 for v in res["fused_period"].values())
     from hydroexo_control.bringup import DEFAULT_LAYOUT
 
     assert set(res["ros"]) == {DEFAULT_LAYOUT}

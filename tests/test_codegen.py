@@ -62,7 +62,7 @@ def test_numpy_function_equals_the_casadi_call_for_every_model_function():
 
     fns = model_functions(ExoModel.default().params)
     rng = np.random.default_rng(5)
-    for name in _Callers.NAMES:
+    for name in _Callers.NAMES:  # every function ExoModel calls
         f = getattr(fns, name)
         fast = NumpyFunction(f)
         for _ in range(5):

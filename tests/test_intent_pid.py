@@ -116,14 +116,21 @@ def test_c1_saturates_and_counts(gains):
     assert c1.saturation_count == 1
 
 
-def test_saturate_clips_and_zeroes_non_finite_commands():
-    from hydroexo_control.controllers.types import saturate
+@pytest.mark.parametrize("compile_to_c", [False, True])
+def test_saturate_clips_and_zeroes_non_finite_commands(compile_to_c):
+    """The saturation every low-level law ends with (VM and C alike)."""
+    import casadi as ca
 
+    from hydroexo_control.controllers.law import saturate_expr
+    from hydroexo_sim.model.codegen import compiled
+
+    x = ca.SX.sym("u", 9)
+    f = ca.Function("saturate_check", [x], list(saturate_expr(x, 10.0)))
+    f = compiled(f) if compile_to_c else f
     u_raw = np.array([12.0, -3.0, -10.0, 10.0, -np.inf, np.inf, np.nan, 10.5, -0.0])
-    u, sat = saturate(u_raw, 10.0)
+    u, sat = (np.asarray(v).ravel() for v in f(u_raw))
     np.testing.assert_array_equal(u, [10.0, -3.0, -10.0, 10.0, 0.0, 0.0, 0.0, 10.0, 0.0])
-    np.testing.assert_array_equal(sat, [True, False, False, False, True, True, True, True, False])
-    assert np.isnan(u_raw[6])  # the input is left alone
+    np.testing.assert_array_equal(sat != 0, [True, False, False, False, True, True, True, True, False])
 
 
 def test_the_intent_refuses_to_run_before_reset(model, gains):

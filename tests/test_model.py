@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from hydroexo_sim.model import BETA_NAMES, ExoParams, WorkspaceError
+from hydroexo_sim.model import BETA_NAMES, ExoModel, ExoParams, WorkspaceError
 
 RNG = np.random.default_rng(20261213)
 
@@ -271,3 +271,38 @@ def test_forward_dynamics_solves_eq1(model):
     lhs = model.mass_matrix(q) @ qdd + model.coriolis_matrix(q, qd) @ qd + model.gravity(q) + model.params.B * qd
     rhs = model.actuator_torque(q, p1, p2) + model.contact_jacobian(q).T @ f
     np.testing.assert_allclose(lhs, rhs, rtol=1e-10)
+
+
+def test_no_equation_reads_a_links_mass_or_inertia_except_through_beta():
+    """Machines that differ in link masses, COMs or inertias share their compiled functions (the
+    keys leave those numbers out): that is only right if every equation takes them through β."""
+    import dataclasses
+
+    import casadi as ca
+
+    from hydroexo_sim.model import equations as eq
+    from hydroexo_sim.model.exo_model import _geometry_key
+    from hydroexo_sim.model.params import INERTIAL_FIELDS
+    from hydroexo_sim.plant import _step_key
+
+    p = ExoModel.default().params
+    syms = {f: ca.SX.sym(f) for f in INERTIAL_FIELDS}
+
+    class Symbolic:
+        def __getattr__(self, k):
+            return syms[k] if k in syms else getattr(p, k)
+
+    P = Symbolic()
+    S = ca.SX.sym
+    q, qd, p1, p2, f, u, beta, x_e = S("q", 3), S("qd", 3), S("p1", 3), S("p2", 3), S("f", 3), S("u", 3), \
+        S("beta", 7), S("x_e", 3)
+    exprs = [eq.forward_dynamics(P, q, qd, p1, p2, f, beta), eq.mass_matrix(P, q, beta), eq.gravity(P, q, beta),
+             eq.coriolis_matrix(P, q, qd, beta), eq.inverse_dynamics(P, q, qd, qd, qd, beta), eq.contact_pose(P, q),
+             eq.invkine(P, x_e)[0], *eq.circuit_flows(P, u, p1, p2), *eq.chamber_volumes(P, q), eq.moment_arm(P, q),
+             *eq.load_flow_terms(P, q, u[0] > 0, p1, p2), eq.actuator_torque(P, q, p1, p2)]
+    for e in exprs:
+        for name, s in syms.items():
+            assert not ca.depends_on(ca.SX(e), s), name
+    heavier = dataclasses.replace(p, m_s=1.2 * p.m_s, I_t=0.8 * p.I_t, L_Gub=1.1 * p.L_Gub)
+    assert _geometry_key(heavier) == _geometry_key(p) and _step_key(heavier) == _step_key(p)
+    assert not np.allclose(ExoModel(heavier).beta, ExoModel(p).beta)  # they differ where they should: β

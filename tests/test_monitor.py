@@ -101,3 +101,44 @@ def test_keep_up_judges_the_newest_second_of_the_plants_counters():
     assert report["keeps_up"] is False and report["windows_lagging"] == 5 and report["windows_judged"] == 12
     assert report["worst_rate_hz"] == pytest.approx(600) and report["worst_late_fraction"] == pytest.approx(0.2)
     assert KeepUp().report()["keeps_up"] is False
+
+
+def test_stale_faults_log_at_most_once_a_second_and_say_how_many_were_held_back():
+    """A stale-data outage under load recurs every few periods; each rclpy log call costs more
+    than a control period (caller lookup), so stale trips and clears pass a throttle. A bad-data
+    fault is still logged at once."""
+    from hydroexo_control.ros.safety import FaultLatch, LogThrottle
+
+    class Logger:
+        def __init__(self):
+            self.lines = []
+
+        def error(self, m):
+            self.lines.append(("E", m))
+
+        def warning(self, m):
+            self.lines.append(("W", m))
+
+    log = Logger()
+    latch = FaultLatch(log)
+    for _ in range(50):
+        latch.trip("measurements stale: none for 6 ms", kind="stale")
+        latch.clear()
+    assert [k for k, _ in log.lines] == ["E", "W"]  # one trip and one clear logged of 50 each
+    latch._stale_trips.last -= 2.0  # a second later
+    latch.trip("measurements stale: none for 7 ms", kind="stale")
+    assert log.lines[-1][0] == "E" and "and 49 more like it" in log.lines[-1][1]
+    latch.clear()
+    latch.trip("rejected sample: q not finite", kind="bad")
+    assert log.lines[-1] == ("E", "FAULT: rejected sample: q not finite -> safe state until cleared")
+    throttle = LogThrottle(period_s=0.0)
+    assert throttle.admit() == "" and throttle.admit() == ""  # period 0: every message passes
+    # with rclpy's own logger (it ties one severity to each call site: a throttle that logged for
+    # its callers crashed the motion node on the first resume after a stale trip)
+    import rclpy.logging
+
+    real = FaultLatch(rclpy.logging.get_logger("test_throttle"))
+    for kind in ("stale", "bad", "stale"):
+        real._stale_trips.last = real._stale_clears.last = -math.inf
+        real.trip("x", kind=kind)
+        real.clear()

@@ -31,7 +31,8 @@ def _vals(v):
 
 @pytest.mark.parametrize("scenario,high,low,duration,layout", [("set3", "farc", "c3", 0.6, "single"),
                                                                 ("set1", "none", "c1", 0.4, "separate"),
-                                                                ("set3", "fdrc", "c2", 0.3, "composed")])
+                                                                ("set3", "fdrc", "c2", 0.3, "composed"),
+                                                                ("set4", "farc", "c1", 0.3, "loop")])
 def test_lockstep_run_equals_the_batch_runner(tmp_path, scenario, high, low, duration, layout):
     """Whatever the process layout, the graph computes exactly what the batch runner computes."""
     r, out = bringup(tmp_path, "--scenario", scenario, "--high-level", high, "--low-level", low,

@@ -2,7 +2,9 @@
 
 1. Per-tick compute time (median, p99 in µs) of every controller object and of one plant step,
    measured inside a real closed-loop run (so inputs are realistic).
-2. Batch: real-time factor of each Set's runs and the wall time of ``experiments --scenario all``.
+2. Batch: real-time factor of each Set's runs with each engine side by side — the fused closed
+   loop compiled to C (the default) and the objects sample by sample (what the nodes run) — and
+   the wall time of ``experiments --scenario all`` with each.
 3. ROS graph: lockstep throughput (control periods per second); realtime achieved rate,
    sense-to-actuate latency p50/p99/max, late and missing commands (as fractions of each run:
    a run that faults is shorter), CPU per process — and, in the same
@@ -72,29 +74,56 @@ def tick_times(n_ticks: int) -> dict:
 
 
 def batch(duration: float | None, jobs: int = 2) -> dict:
-    """Real-time factor of every run of Set1–Set4 (one process each) and the wall time of all four."""
+    """Real-time factor of every run of Set1–Set4 with each engine (one process, interleaved: the
+    compiled run then the object run of each pair, so that machine noise hits both alike), and
+    the wall time of all four Sets with each."""
     from .experiments.__main__ import run_scenarios
-    from .experiments.runner import simulate
+    from .experiments.runner import ENGINES, prepare, simulate
 
     scenarios = [load_scenario(n) for n in ("set1", "set2", "set3", "set4")]
     if duration is not None:
         scenarios = [s.with_duration(duration) for s in scenarios]
-    rtf = {}
+    rtf: dict = {}
     for s in scenarios:
         for spec in s.runs:
-            r = simulate(s, spec)
-            rtf[f"{s.name}/{spec.label}"] = {"simulated_s": r.metrics["duration_s"], "wall_s": r.wall_time,
-                                             "realtime_factor": r.metrics["realtime_factor"]}
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        with open(os.devnull, "w") as null:
-            stdout, sys.stdout = sys.stdout, null
-            try:
-                run_scenarios(scenarios, Path(tmp), jobs=jobs, plots=False, stream=null)
-            finally:
-                sys.stdout = stdout
-        wall_all = time.perf_counter() - t0
+            prepare(s, spec)  # a first compilation is not timed
+            row = {}
+            for engine in ENGINES:
+                r = simulate(s, spec, engine=engine)
+                row[engine] = {"simulated_s": r.metrics["duration_s"], "wall_s": r.wall_time,
+                               "realtime_factor": r.metrics["realtime_factor"]}
+            row["speedup"] = row["objects"]["wall_s"] / row["compiled"]["wall_s"]
+            rtf[f"{s.name}/{spec.label}"] = row
+    wall_all = {}
+    for engine in ENGINES:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            with open(os.devnull, "w") as null:
+                stdout, sys.stdout = sys.stdout, null
+                try:
+                    run_scenarios(scenarios, Path(tmp), jobs=jobs, plots=False, stream=null, engine=engine)
+                finally:
+                    sys.stdout = stdout
+            wall_all[engine] = time.perf_counter() - t0
     return {"runs": rtf, "all_sets_wall_s": wall_all, "all_sets_duration_s": scenarios[0].duration, "jobs": jobs}
+
+
+def fused_period_times(n_calls: int) -> dict:
+    """µs per control period of the compiled fused loop alone (one chunk call / CHUNK), per pair."""
+    from .runs.fused import CHUNK, fused_chunk
+
+    out = {}
+    for name, scen, hl, ll in (("FARC+C1", "set3", "farc", "c1"), ("FARC+C2", "set3", "farc", "c2"),
+                               ("FARC+C3", "set4", "farc", "c3"), ("C2 (Set1)", "set1", None, "c2")):
+        sc = load_scenario(scen)
+        chunk = fused_chunk(build_rig(sc, RunSpec(name, hl, ll), scenario_gains(sc)))
+        times = []
+        for _ in range(n_calls):
+            t0 = time.perf_counter()
+            chunk()
+            times.append((time.perf_counter() - t0) / CHUNK)
+        out[name] = _stats_us(times)
+    return out
 
 
 def _env(tmp: Path) -> dict:
@@ -254,11 +283,17 @@ def _table(res: dict) -> str:
     lines = ["", "per-tick compute (closed loop)", f"  {'object':<16}{'median µs':>12}{'p99 µs':>12}"]
     for k, v in res["tick"].items():
         lines.append(f"  {k:<16}{v['median_us']:12.1f}{v['p99_us']:12.1f}")
+    lines += ["", "fused closed loop compiled to C, per control period (plant step + cascade)",
+              f"  {'pair':<16}{'median µs':>12}{'p99 µs':>12}"]
+    for k, v in res.get("fused_period", {}).items():
+        lines.append(f"  {k:<16}{v['median_us']:12.1f}{v['p99_us']:12.1f}")
     b = res["batch"]
-    lines += ["", f"batch: all four Sets ({b['all_sets_duration_s']:g} s each run, {b['jobs']} processes): "
-                  f"{b['all_sets_wall_s']:.1f} s wall"]
+    walls = ", ".join(f"{e} {w:.1f} s" for e, w in b["all_sets_wall_s"].items())
+    lines += ["", f"batch: all four Sets ({b['all_sets_duration_s']:g} s each run, {b['jobs']} processes): {walls} wall",
+              f"  {'run':<26}{'RTF compiled':>14}{'RTF objects':>13}{'speed-up':>10}"]
     for k, v in b["runs"].items():
-        lines.append(f"  {k:<24} real-time factor {v['realtime_factor']:6.2f}  ({v['simulated_s']:.2f} s in {v['wall_s']:.2f} s)")
+        lines.append(f"  {k:<26}{v['compiled']['realtime_factor']:14.1f}{v['objects']['realtime_factor']:13.2f}"
+                     f"{v['speedup']:10.1f}")
     nan = float("nan")
     for name, p in (res.get("platform") or {}).items():
         lines += ["", f"machine wake-up lateness, plain Python 1 kHz sleep loop, {name}: p50 {p['late_ms_p50']:.3f} ms, "
@@ -306,6 +341,7 @@ def main(argv=None) -> int:
         ap.error(f"unknown layout(s) {unknown}; choose from {list(LAYOUTS)}")
     t0 = time.perf_counter()
     res = {"machine": machine(), "quick": q, "tick": tick_times(300 if q else 5000)}
+    res["fused_period"] = fused_period_times(3 if q else 40)
     res["batch"] = batch(0.3 if q else None)
     tuned = not q and not args.no_tuned and realtime_permitted()
     if not args.no_ros:

@@ -50,14 +50,16 @@ def _process(*components: str) -> tuple[list, list]:
 #: last). The nodes, their names, parameters and topics are the same in every layout; only the
 #: processes differ. "single" hosts all four on one executor (a component container): every
 #: message stays in the process, the only layout that keeps up with 1 kHz on a 2-core machine
-#: (README, Performance). "composed" is the deployment shape (the machine's driver, the
-#: controllers together, the monitor); "separate" isolates every node (a crash takes only its own
-#: process).
+#: (README, Performance). "loop" keeps the loop's three nodes (plant, intent, motion) on one
+#: executor and the monitor with its recorder in a process of its own (it reads in batches, off the
+#: loop's path). "composed" is the deployment shape (the machine's driver, the controllers
+#: together, the monitor); "separate" isolates every node (a crash takes only its own process).
 LAYOUTS = {
     "separate": {COMPONENTS[c][2]: _process(c) for c in COMPONENTS},
     "composed": {"hydroexo_monitor": _process("monitor"), "hydroexo_controllers": _process("intent", "motion"),
                  "hydroexo_plant": _process("plant")},
     "single": {"hydroexo_all": _process("monitor", "intent", "motion", "plant")},
+    "loop": {"hydroexo_monitor": _process("monitor"), "hydroexo_loop": _process("intent", "motion", "plant")},
 }
 DEFAULT_LAYOUT = "single"
 #: the managed (lifecycle) controller nodes, configured and activated in this order
@@ -79,7 +81,7 @@ def layout_for(layout: str, plant: str) -> dict:
         if "hydroexo_plant" in nodes:
             comps = [c for c in command[1:] if c != "plant"]
             command, nodes = _process(*comps)
-            name = "hydroexo_controllers_monitor" if name == "hydroexo_all" else name
+            name = {"hydroexo_all": "hydroexo_controllers_monitor", "hydroexo_loop": "hydroexo_controllers"}.get(name, name)
         out[name] = (command, nodes)
     return out
 #: the nodes on the control loop's path (what --rt-priority raises)
@@ -110,7 +112,8 @@ def _parse(argv):
                     help="base ros__parameters file (default: config/ros/hydroexo.yaml)")
     ap.add_argument("--startup-timeout", type=float, default=30.0, help="seconds to wait for all nodes [s]")
     ap.add_argument("--layout", choices=tuple(LAYOUTS), default=DEFAULT_LAYOUT,
-                    help="processes: all nodes in one (single), plant | intent+motion | monitor (composed), "
+                    help="processes: all nodes in one (single), plant+intent+motion | monitor (loop), "
+                         "plant | intent+motion | monitor (composed), "
                          f"one per node (separate); default {DEFAULT_LAYOUT}")
     ap.add_argument("--quiet", action="store_true", help="no live status line")
     ap.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",

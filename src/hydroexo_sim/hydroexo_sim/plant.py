@@ -25,7 +25,7 @@ from .interfaces import Measurements
 from .model import ExoModel
 from .model import equations as eq
 from .model.codegen import BufferedFunction, compiled
-from .model.params import ExoParams
+from .model.params import INERTIAL_FIELDS, ExoParams
 from .signals import Disturbance
 
 __all__ = ["HydraulicExoPlant", "HydraulicEvents", "PlantDisturbances", "PlantFault", "MeasurementNoise", "PlantTruth",
@@ -192,7 +192,7 @@ class _SymbolicParams:
 
 def _step_key(p: ExoParams) -> tuple:
     """What the compiled step depends on: every parameter but β's and the runtime ones."""
-    skip = {name for name, _ in RUNTIME_PARAMS} | {"load_mass", "load_at"}
+    skip = {name for name, _ in RUNTIME_PARAMS} | {"load_mass", "load_at"} | set(INERTIAL_FIELDS)
     fields = dataclasses.asdict(p)
     return tuple((k, tuple(np.ravel(v).tolist()) if isinstance(v, np.ndarray) else v)
                  for k, v in sorted(fields.items()) if k not in skip)
@@ -220,7 +220,7 @@ def _compiled_step(key: tuple, substeps: int, dt: float) -> ca.Function:
 @lru_cache(maxsize=8)
 def _step_function_for(key: tuple, substeps: int, dt: float) -> ca.Function:
     fields = dict(key) | {name: np.zeros(n) if n > 1 else 0.0 for name, n in RUNTIME_PARAMS} | {
-        "load_mass": 0.0, "load_at": 0.0}
+        "load_mass": 0.0, "load_at": 0.0} | dict.fromkeys(INERTIAL_FIELDS, 1.0)  # they enter through β only
     base = ExoParams(**{k: np.array(v) if isinstance(v, tuple) else v for k, v in fields.items()})
     P = ca.SX.sym("params", _N_RUNTIME)
     p = _SymbolicParams(base, P)

@@ -24,8 +24,8 @@ Implementation choices where the paper is silent (all documented in the README):
 * (35) divides by K_q ∝ sqrt|ΔP|: K_q is kept above a fraction of its value at |ΔP| = P_s/2.
 * Observer states and estimates are integrated with forward Euler at t_s. The kernel also returns
   the next sample's states: y + t_s·ẏ, ẏ_r + t_s·ÿ_r, and θ̂_q, θ̄_q after the projected step of
-  :func:`~hydroexo_control.controllers.projection.projected_euler_step` (there defined, here
-  mirrored in CasADi; tests check both agree), adapted entries only.
+  :func:`~hydroexo_control.controllers.law.projected_euler_step_expr` (the numpy reference
+  :func:`~hydroexo_control.controllers.projection.projected_euler_step`; tests check both agree), adapted entries only.
 """
 from __future__ import annotations
 

@@ -1,4 +1,7 @@
-"""The discontinuous projection Proj of eq. (9), used by every adaptation law ((9), (26), (34))."""
+"""The discontinuous projection Proj of eq. (9) of every adaptation law ((9), (26), (34)), in numpy.
+
+The laws run its CasADi form, :func:`~.law.projected_euler_step_expr`; this is the reference the
+tests hold that form to (tests/test_arc.py, tests/test_differentiator_projection.py)."""
 from __future__ import annotations
 
 import numpy as np

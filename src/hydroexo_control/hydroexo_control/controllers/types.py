@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["LowLevelOutput", "saturate"]
+__all__ = ["LowLevelOutput"]
 
 
 @dataclass(frozen=True)
@@ -22,12 +22,3 @@ class LowLevelOutput:
     saturated: np.ndarray
     tracking_error: np.ndarray
     diagnostics: dict = field(default_factory=dict)
-
-
-def saturate(u_raw: np.ndarray, u_max: float) -> tuple[np.ndarray, np.ndarray]:
-    """(clip(u, ±u_max), mask of saturated joints); a non-finite command becomes 0 V (cylinders lock)."""
-    u = np.minimum(np.maximum(u_raw, -u_max), u_max)  # np.clip, cheaper on 3 numbers; NaN stays NaN
-    saturated = u != u_raw  # clipped (|u| > u_max, ±inf included) or NaN
-    if saturated.any():  # rare: only then look for non-finite entries
-        u[~np.isfinite(u_raw)] = 0.0
-    return u, saturated

@@ -38,7 +38,7 @@ from ..ros.lifecycle import MANAGED, ManagedNode
 from ..ros.params import COMMON, declare_node_parameters
 from ..ros.run_config import RunConfig, resolve_run
 from ..ros.runtime import run_node
-from ..ros.safety import FaultLatch, diagnostics
+from ..ros.safety import FaultLatch, LogThrottle, diagnostics
 from ..ros.sync import Conflict, StampSynchronizer
 from ..ros.trust import PublisherCheck, expected_publishers
 from ..ros.wire import WireMessage
@@ -67,6 +67,7 @@ class MotionNode(ManagedNode):
         super().__init__("hydroexo_motion")
         self.p = declare_node_parameters(self, SCHEMA | MANAGED, writable=("stale_reset_after_s",))
         self.latch = FaultLatch(self.get_logger())
+        self._resume_log = LogThrottle()  # stale-data outages may recur every few periods under load
         self.activations = 0  # controller resets: the first activation, and one after each clear or long outage
         self.sequence = 0
         self.safe_commands = 0
@@ -219,9 +220,10 @@ class MotionNode(ManagedNode):
         # chamber past P_s (realtime); after a long one the controller restarts from the measured
         # state instead, its estimates kept (bumpless)
         self._restart_at_measured_state = self.active and long
-        self.get_logger().warning(f"data resumed after {outage * 1e3:.1f} ms: leaving the safe state, "
-                                  + ("controller restarted from the measured state" if long
-                                     else "controller resumed where it stopped"))
+        if (note := self._resume_log.admit()) is not None:
+            self.get_logger().warning(f"data resumed after {outage * 1e3:.1f} ms: leaving the safe state, "
+                                      + ("controller restarted from the measured state" if long
+                                         else "controller resumed where it stopped") + note)
         self.latch.clear()
         self.stale_recoveries += 1
 

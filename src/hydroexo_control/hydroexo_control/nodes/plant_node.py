@@ -36,7 +36,7 @@ from ..ros.conversions import measurement_msgs, plant_report_msg, plant_truth_ms
 from ..ros.params import COMMON, declare_node_parameters
 from ..ros.run_config import resolve_run
 from ..ros.runtime import run_node
-from ..ros.safety import diagnostics
+from ..ros.safety import LogThrottle, diagnostics
 from ..ros.trust import PublisherCheck
 from ..ros.wire import WireMessage
 from ..runs.rig import build_plant
@@ -88,6 +88,7 @@ class PlantNode(Node):
         self.u = np.zeros(3)
         self.u_at = None
         self.stale, self.stale_ticks = False, 0
+        self._stale_log, self._resume_log = LogThrottle(), LogThrottle()  # an outage may recur every few periods
         self.published = 0
         self._wires = self._truth_wire = None  # the sample's messages, refilled in place every sample
         self._truth_pending = None  # (stamp, x_h, x_e, last) of the sample whose truth is not sent yet
@@ -246,15 +247,16 @@ class PlantNode(Node):
         if self.finished:
             return
         if self.u_at is not None and time.monotonic() - self.u_at > self.p["stale_command_s"]:
-            if not self.stale:
+            if not self.stale and (note := self._stale_log.admit()) is not None:
                 self.get_logger().warning(f"valve command stale (> {self.p['stale_command_s'] * 1e3:g} ms): "
-                                          f"applying 0 V until commands resume")
+                                          "applying 0 V until commands resume" + note)
             self.stale = True
             self.stale_ticks += 1
             self.u = np.zeros(3)
         elif self.stale:
             self.stale = False
-            self.get_logger().info("valve commands resumed")
+            if (note := self._resume_log.admit()) is not None:
+                self.get_logger().info("valve commands resumed" + note)
         self.step(self.u)
 
     def watchdog(self):
@@ -323,7 +325,9 @@ class PlantNode(Node):
         self.pub_diag.publish(diagnostics(stamp, "hydroexo_plant", "simulator", level, message, values))
 
     def close(self):
-        self.get_logger().info(f"published {self.published} samples")
+        # the stale/resumed messages are throttled: the last one logged need not be the last state
+        at_end = f"; valve command stale at the end ({self.stale_ticks} stale ticks)" if self.stale else ""
+        self.get_logger().info(f"published {self.published} samples{at_end}")
 
 
 def main(args=None) -> int:

@@ -10,6 +10,7 @@ import dataclasses
 import math
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -18,7 +19,7 @@ import numpy.typing as npt
 from . import equations as eq
 from .codegen import BufferedFunction, NumpyFunction
 from .codegen import compiled as codegen_compiled
-from .params import ExoParams
+from .params import INERTIAL_FIELDS, ExoParams
 
 __all__ = ["ExoModel", "WorkspaceError", "compiled"]
 
@@ -28,41 +29,79 @@ class WorkspaceError(ValueError):
 
 
 def _geometry_key(p: ExoParams) -> tuple:
-    """Everything but the inertial numbers that enter only through β (those are function inputs)."""
-    fields = dataclasses.asdict(dataclasses.replace(p, load_mass=0.0, load_at=0.0))
+    """Everything but the inertial numbers that enter only through β (those are function inputs):
+    machines that differ in their links' masses or inertias share their compiled functions."""
+    placeholders: dict[str, Any] = dict.fromkeys(INERTIAL_FIELDS, 1.0)
+    fields = dataclasses.asdict(dataclasses.replace(p, load_mass=0.0, load_at=0.0, **placeholders))
     return tuple((k, tuple(v.tolist()) if isinstance(v, np.ndarray) else v) for k, v in sorted(fields.items()))
 
 
 class _Compiled:
-    """CasADi functions of one geometry; β enters as an argument."""
+    """CasADi functions of one geometry; β enters as an argument. Each is built on first use: a
+    study that varies the machine builds only the few a run needs (≈ 0.12 s for all of them)."""
 
     def __init__(self, p: ExoParams):
-        S = ca.SX.sym
-        q, qd, qdr, qddr = S("q", 3), S("qd", 3), S("qd_r", 3), S("qdd_r", 3)
-        beta, p1, p2, u, f = S("beta", 7), S("p1", 3), S("p2", 3), S("u", 3), S("f_hm", 3)
-        xe = eq.contact_pose(p, q)
-        tau_id = eq.inverse_dynamics(p, q, qd, qdr, qddr, beta)
-        Y = ca.jacobian(tau_id, beta)
-        f0 = ca.substitute(tau_id, beta, ca.DM.zeros(7))
-        V1, V2 = eq.chamber_volumes(p, q)
-        Q1, Q2 = eq.valve_flows(p, u, p1, p2)
-        p1d, p2d = eq.pressure_rates(p, q, qd, p1, p2, u)
-        F = ca.Function
-        self.pose = F("contact_pose", [q], [xe, ca.jacobian(xe, q)])
-        self.pose_only = F("contact_pose_only", [q], [xe])
-        q_ik, reachable = eq.invkine(p, xe_in := S("x_e", 3))
-        self.ik = F("invkine", [xe_in], [q_ik, reachable])
-        self.skel = F("skeleton", [q], [eq.joint_positions(p, q), *eq.cylinder_mounts(p, q), eq.cylinder_length(p, q)])
-        self.M = F("mass_matrix", [q, beta], [eq.mass_matrix(p, q, beta)])
-        self.C = F("coriolis_matrix", [q, qd, beta], [eq.coriolis_matrix(p, q, qd, beta)])
-        self.G = F("gravity", [q, beta], [eq.gravity(p, q, beta)])
-        self.V = F("potential_energy", [q, beta], [eq.potential_energy(p, q, beta)])
-        self.reg = F("regressor", [q, qd, qdr, qddr], [ca.simplify(f0), Y])
-        self.cyl = F("cylinder", [q], [eq.cylinder_displacement(p, q), eq.moment_arm(p, q), V1, V2])
-        self.flows = F("valve_flows", [u, p1, p2], [Q1, Q2])
-        self.prates = F("pressure_rates", [q, qd, p1, p2, u], [p1d, p2d])
-        self.tau = F("actuator_torque", [q, p1, p2], [eq.actuator_torque(p, q, p1, p2)])
-        self.fd = F("forward_dynamics", [q, qd, p1, p2, f, beta], [eq.forward_dynamics(p, q, qd, p1, p2, f, beta)])
+        self._p = p
+        self._built: dict[str, ca.Function] = {}
+
+    def __getattr__(self, name: str) -> ca.Function:
+        built = self.__dict__["_built"]
+        if name not in built:
+            if name not in _BUILDERS:
+                raise AttributeError(name)
+            built[name] = _BUILDERS[name](self.__dict__["_p"])
+        return built[name]
+
+
+def _symbols() -> dict:
+    S = ca.SX.sym
+    return {"q": S("q", 3), "qd": S("qd", 3), "qdr": S("qd_r", 3), "qddr": S("qdd_r", 3), "beta": S("beta", 7),
+            "p1": S("p1", 3), "p2": S("p2", 3), "u": S("u", 3), "f": S("f_hm", 3), "x_e": S("x_e", 3)}
+
+
+def _pose(p: ExoParams, only: bool = False) -> ca.Function:
+    q = _symbols()["q"]
+    xe = eq.contact_pose(p, q)
+    if only:
+        return ca.Function("contact_pose_only", [q], [xe])
+    return ca.Function("contact_pose", [q], [xe, ca.jacobian(xe, q)])
+
+
+def _regressor(p: ExoParams) -> ca.Function:
+    s = _symbols()
+    tau_id = eq.inverse_dynamics(p, s["q"], s["qd"], s["qdr"], s["qddr"], s["beta"])
+    f0 = ca.substitute(tau_id, s["beta"], ca.DM.zeros(7))
+    return ca.Function("regressor", [s["q"], s["qd"], s["qdr"], s["qddr"]],
+                       [ca.simplify(f0), ca.jacobian(tau_id, s["beta"])])
+
+
+def _function(name: str, args: tuple[str, ...], outs: Any) -> Any:
+    """A builder of ``name``(args) -> outs(p, symbols...)."""
+    def build(p: ExoParams) -> ca.Function:
+        s = _symbols()
+        res = outs(p, *[s[a] for a in args])
+        return ca.Function(name, [s[a] for a in args], list(res) if isinstance(res, tuple) else [res])
+    return build
+
+
+_BUILDERS: dict[str, Any] = {
+    "pose": _pose,
+    "pose_only": lambda p: _pose(p, only=True),
+    "ik": _function("invkine", ("x_e",), lambda p, x: eq.invkine(p, x)),
+    "skel": _function("skeleton", ("q",), lambda p, q: (eq.joint_positions(p, q), *eq.cylinder_mounts(p, q),
+                                                           eq.cylinder_length(p, q))),
+    "M": _function("mass_matrix", ("q", "beta"), eq.mass_matrix),
+    "C": _function("coriolis_matrix", ("q", "qd", "beta"), eq.coriolis_matrix),
+    "G": _function("gravity", ("q", "beta"), eq.gravity),
+    "V": _function("potential_energy", ("q", "beta"), eq.potential_energy),
+    "reg": _regressor,
+    "cyl": _function("cylinder", ("q",), lambda p, q: (eq.cylinder_displacement(p, q), eq.moment_arm(p, q),
+                                                        *eq.chamber_volumes(p, q))),
+    "flows": _function("valve_flows", ("u", "p1", "p2"), eq.valve_flows),
+    "prates": _function("pressure_rates", ("q", "qd", "p1", "p2", "u"), eq.pressure_rates),
+    "tau": _function("actuator_torque", ("q", "p1", "p2"), eq.actuator_torque),
+    "fd": _function("forward_dynamics", ("q", "qd", "p1", "p2", "f", "beta"), eq.forward_dynamics),
+}
 
 
 @lru_cache(maxsize=16)
@@ -79,26 +118,20 @@ _POSE_CHUNK = 1024  # postures per compiled call: one fixed size, so one compile
 
 
 class _Callers:
-    """NumpyFunction wrappers of the per-sample functions of one :class:`_Compiled`."""
+    """NumpyFunction wrappers of the per-sample functions of one :class:`_Compiled`, each made on
+    first use (this instance's workspace)."""
 
-    NAMES = ("pose", "ik", "skel", "M", "C", "G", "V", "reg", "cyl", "flows", "prates", "tau", "fd")
-    pose: NumpyFunction
-    ik: NumpyFunction
-    skel: NumpyFunction
-    M: NumpyFunction
-    C: NumpyFunction
-    G: NumpyFunction
-    V: NumpyFunction
-    reg: NumpyFunction
-    cyl: NumpyFunction
-    flows: NumpyFunction
-    prates: NumpyFunction
-    tau: NumpyFunction
-    fd: NumpyFunction
+    NAMES = tuple(name for name in _BUILDERS if name != "pose_only")  # pose_only runs as a map
 
     def __init__(self, f: _Compiled):
-        for name in self.NAMES:
-            setattr(self, name, NumpyFunction(getattr(f, name)))
+        self._f = f
+
+    def __getattr__(self, name: str) -> NumpyFunction:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        fn = NumpyFunction(getattr(self._f, name))
+        setattr(self, name, fn)
+        return fn
 
 
 def _vec3(name: str, x: npt.ArrayLike) -> np.ndarray:

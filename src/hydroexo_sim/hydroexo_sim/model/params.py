@@ -12,7 +12,7 @@ import numpy as np
 
 from ..config import Field, check, config_path, load_yaml, read_section, readonly_array
 
-__all__ = ["ExoParams", "BETA_NAMES", "FLOW_LAWS"]
+__all__ = ["ExoParams", "BETA_NAMES", "FLOW_LAWS", "INERTIAL_FIELDS"]
 
 #: Base inertial parameters of Property 3, MODEL.md §5 order.
 BETA_NAMES = ("ZZ1", "ZZ2", "ZZ3", "MY3", "MX1", "MX2", "MX3")
@@ -20,6 +20,10 @@ BETA_NAMES = ("ZZ1", "ZZ2", "ZZ3", "MY3", "MX1", "MX2", "MX3")
 #: The plant's valve flow laws (MODEL.md §4): ``orifice`` (flow follows the pressure drop, with a
 #: relief and a check valve per chamber) or ``paper_eq1`` (eq. (1) as written, nothing else).
 FLOW_LAWS = ("orifice", "paper_eq1")
+#: the link masses, COM offsets and inertias: they enter the equations only through β
+#: (:attr:`ExoParams.beta`, a function input), so compiled functions do not depend on them
+#: (tests/test_model.py checks the expressions)
+INERTIAL_FIELDS = ("m_s", "L_Gs", "h_Gs", "I_s", "m_t", "L_Gt", "h_Gt", "I_t", "m_ub", "L_Gub", "h_Gub", "I_ub")
 
 _LINK = {
     "mass_kg": Field("float", "link mass [kg]", gt=0.0, lt=1e3),
