@@ -29,7 +29,7 @@ from .model.params import INERTIAL_FIELDS, ExoParams
 from .signals import Disturbance
 
 __all__ = ["HydraulicExoPlant", "HydraulicEvents", "PlantDisturbances", "PlantFault", "MeasurementNoise", "PlantTruth",
-           "with_substeps", "fault_cause"]
+           "with_substeps", "fault_cause", "RuntimeParams"]
 
 
 _HUMAN_BLOCK = 100  # control periods of human motion per call: as cheap per step as 1000 (0.5 µs), and
@@ -174,7 +174,7 @@ def runtime_values(p: ExoParams) -> np.ndarray:
     return np.concatenate([np.atleast_1d(np.asarray(getattr(p, name), dtype=float)) for name, _ in RUNTIME_PARAMS])
 
 
-class _SymbolicParams:
+class RuntimeParams:
     """``p`` with its runtime parameters replaced by the entries of the symbol ``P`` (so the
     equations, which read ``p.K``, ``p.beta_e``, ..., build expressions in them)."""
 
@@ -223,7 +223,7 @@ def _step_function_for(key: tuple, substeps: int, dt: float) -> ca.Function:
         "load_mass": 0.0, "load_at": 0.0} | dict.fromkeys(INERTIAL_FIELDS, 1.0)  # they enter through β only
     base = ExoParams(**{k: np.array(v) if isinstance(v, tuple) else v for k, v in fields.items()})
     P = ca.SX.sym("params", _N_RUNTIME)
-    p = _SymbolicParams(base, P)
+    p = RuntimeParams(base, P)
     x, u, w, beta = ca.SX.sym("x", 12), ca.SX.sym("u", 3), ca.SX.sym("w", 15), ca.SX.sym("beta", 7)
     q, qd, p1, p2 = x[0:3], x[3:6], x[6:9], x[9:12]
     x_h, d1, d2, d31, d32 = w[0:3], w[3:6], w[6:9], w[9:12], w[12:15]
@@ -429,6 +429,10 @@ class HydraulicExoPlant:
         """(6,) bool: which relief valves are open now ([chamber 1 ×3, chamber 2 ×3])."""
         p = self.model.params
         return (self._x[6:12] > p.P_crack) if p.flow_law == "orifice" else np.zeros(6, dtype=bool)
+
+    def events_accumulator(self) -> np.ndarray:
+        """The packed :class:`HydraulicEvents` accumulator (a copy), as :meth:`step_function` carries it."""
+        return self._events.copy()
 
     def hydraulic_events(self) -> dict:
         """Pressure extremes, time above P_s, valve, relief and check valve activity since the last

@@ -166,7 +166,7 @@ class MonitorNode(Node):
             # is 30-90 late periods a second, more than the keep-up budget (5 %)
             rate = SHARED_REALTIME_MARKER_HZ
             self.get_logger().info(f"3-D view at {rate:g} Hz (not {self.p['marker_rate_hz']:g}): realtime, and "
-                                   f"this process hosts the control loop too (--layout composed gives it its own)")
+                                   f"this process hosts the control loop too (--layout loop or composed gives it its own)")
         self.marker_rate_hz = rate
         self.create_timer(1.0 / rate, self.draw, clock=self.wall)
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import cast
 
 import casadi as ca
 import numpy as np
@@ -26,7 +27,7 @@ from hydroexo_sim.model import WorkspaceError
 from hydroexo_sim.model import equations as eq
 from hydroexo_sim.model.codegen import compiled
 from hydroexo_sim.model.params import ExoParams
-from hydroexo_sim.plant import HydraulicEvents, _step_key, fault_cause
+from hydroexo_sim.plant import HydraulicEvents, RuntimeParams, _step_key, fault_cause
 
 from ..controllers import ArcController
 from ..controllers.law import Law
@@ -78,8 +79,10 @@ def fused_period(plant_step: ca.Function, plant_params: ExoParams, intent: Law |
 
     q, qd, p1, p2 = x[0:3], x[3:6], x[6:9], x[9:12]
     x_h, d1 = Wv[0:3], Wv[3:6]
-    x_e = eq.contact_pose(plant_params, q)
-    f_true = R[0:3] * (x_h - x_e) + d1           # F_hm of (1), K the first runtime parameter
+    # ExoParams with K, β_e, ... as the symbols the plant step takes (duck-typed: the equations read attributes)
+    machine = cast(ExoParams, RuntimeParams(plant_params, R))
+    x_e = eq.contact_pose(machine, q)
+    f_true = eq.interaction_force(machine, x_h, x_e, d1)  # F_hm of (1)
     q_s, qd_s, f_s = q + noise[0:3], qd + noise[3:6], f_true + noise[12:15]
 
     def sensor(p: ca.MX, n: ca.MX) -> ca.MX:  # a pressure sensor reads within [0, full scale] (only where noise is on)
@@ -177,7 +180,7 @@ def run_fused(rig: Rig, scenario: Scenario, n_steps: int, progress: Callable[[fl
     chunk = chunk or fused_chunk(rig)
     n_w = chunk.n_w
     model = plant.model
-    ev0 = plant._events.copy()
+    ev0 = plant.events_accumulator()
     x0 = plant.state
     S0 = np.concatenate([x0["q"], x0["qd"], x0["p1"], x0["p2"], ev0,
                          intent.state if intent is not None else np.zeros(0), motion.differentiator.state, low.state])
