@@ -182,7 +182,9 @@ def test_controller_nodes_run_unchanged_against_a_standin_driver(tmp_path):
     result = json.loads(text.strip().splitlines()[-1])
     assert result.get("answered") == 600 and result["stamps_match"], result
     assert result["max_error_rad"] < 0.01, result  # C1 drives the stand-in along x_2d
-    assert codes == [0, 0], outs
+    # the whole output of both nodes (a list repr was cut: once, under load, the intent node ended
+    # with -6 after SIGINT, logging to rosout after the context was shut down; not reproduced)
+    assert codes == [0, 0], f"exit codes {codes}\n" + "\n----\n".join(outs)
 
 
 
