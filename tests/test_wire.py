@@ -216,3 +216,20 @@ def test_a_wire_message_refuses_what_rclpy_refuses(field, value):
     w = WireMessage(C.controller_state_msg(0, "c3", _cmd(np.random.default_rng(0), 0.0, True)))
     with pytest.raises((TypeError, ValueError)):
         setattr(w, field, value)
+
+
+@pytest.mark.parametrize("cls", TYPES, ids=lambda c: c.__name__)
+def test_a_stamp_written_straight_into_a_wire_message_is_the_stamp_rclpy_reads(cls):
+    """set_stamp writes a WireMessage's header stamp into its bytes directly (the loop stamps
+    every message it sends); rclpy must read back exactly that stamp, the rest unchanged."""
+    rng = np.random.default_rng(11)
+    base = _random_msg(cls, rng)
+    if not hasattr(base, "header"):
+        pytest.skip("no header")
+    wire_msg = WireMessage(base)
+    for ns in (0, 1, 999_999_999, 1_000_000_000, *(int(x) for x in rng.integers(0, 2**40, 20))):
+        set_stamp(wire_msg, ns)
+        got = deserialize_message(wire_msg.tobytes(), cls)
+        assert stamp_ns(got.header) == ns
+        set_stamp(base, ns)
+        assert _plain(got) == _plain(base)

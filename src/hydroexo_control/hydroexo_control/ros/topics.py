@@ -56,6 +56,9 @@ def stamp_ns(header: Any) -> int:
 
 def set_stamp(msg: Any, ns: int) -> Any:
     """Set ``msg.header.stamp`` to integer nanoseconds ``ns`` in place; returns ``msg``."""
+    fast = getattr(type(msg), "set_stamp_ns", None)  # a wire.WireMessage: straight into its bytes
+    if fast is not None and fast(msg, ns):
+        return msg
     st = msg.header.stamp
     st.sec, st.nanosec = int(ns // 1_000_000_000), int(ns % 1_000_000_000)
     return msg
