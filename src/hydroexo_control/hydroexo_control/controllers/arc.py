@@ -40,7 +40,7 @@ from hydroexo_sim.model.exo_model import _geometry_key
 
 from .differentiator import DesiredTrajectory
 from .gains import N_THETA_Q, ArcGains
-from .law import Law, LawEvaluator, Layout, compiled_packed, projected_euler_step_expr, saturate_expr
+from .law import Law, LawEvaluator, LawRunner, Layout, StateEntry, compiled_packed, projected_euler_step_expr, saturate_expr
 from .types import LowLevelOutput
 
 __all__ = ["ArcController", "nominal_theta_q", "ArcKernel", "arc_law"]
@@ -212,7 +212,7 @@ def arc_law(model: ExoModel) -> Law:
     return arc_kernel(model).law
 
 
-class ArcController:
+class ArcController(LawRunner):
     """C3 (adaptive) or C2 (``gains.without_adaptation()``) for the three joints.
 
     State: observer (y, ẏ_r), θ̂_q (controller), θ̄_q (observer). ``update`` uses only the
@@ -224,8 +224,7 @@ class ArcController:
         self.model, self.gains, self.dt = model, gains, float(dt)
         self._adaptive = gains.adaptive
         self.name = "c3" if self._adaptive else "c2"
-        self.law = arc_law(model)
-        self._ev = LawEvaluator(self.law)
+        self._ev = LawEvaluator(arc_law(model))
         self.theta_nominal = nominal_theta_q(model)
         self.lo, self.hi = gains.theta_bounds(self.theta_nominal)
         self.u_max = model.params.u_max
@@ -241,51 +240,10 @@ class ArcController:
         st, sl = self._ev.state, self._s
         st[sl["y"]], st[sl["v"]], st[sl["theta"]], st[sl["theta_o"]] = y, v, theta, theta_o
 
-    @property
-    def y(self) -> np.ndarray:
-        """Observer position y [rad] (a copy)."""
-        return self._ev.state[self._s["y"]].copy()
-
-    @y.setter
-    def y(self, value: np.ndarray) -> None:
-        self._ev.state[self._s["y"]] = value
-
-    @property
-    def v(self) -> np.ndarray:
-        """Observer velocity ẏ_r [rad/s] (a copy)."""
-        return self._ev.state[self._s["v"]].copy()
-
-    @v.setter
-    def v(self, value: np.ndarray) -> None:
-        self._ev.state[self._s["v"]] = value
-
-    @property
-    def theta(self) -> np.ndarray:
-        """θ̂_q (17,) of the controller for the next sample (a copy)."""
-        return self._ev.state[self._s["theta"]].copy()
-
-    @theta.setter
-    def theta(self, value: np.ndarray) -> None:
-        self._ev.state[self._s["theta"]] = value
-
-    @property
-    def theta_o(self) -> np.ndarray:
-        """θ̄_q (17,) of the observer for the next sample (a copy)."""
-        return self._ev.state[self._s["theta_o"]].copy()
-
-    @theta_o.setter
-    def theta_o(self, value: np.ndarray) -> None:
-        self._ev.state[self._s["theta_o"]] = value
-
-    @property
-    def state(self) -> np.ndarray:
-        """The law's packed state (a view): [y, ẏ_r, θ̂_q, θ̄_q]."""
-        return self._ev.state
-
-    @property
-    def params(self) -> np.ndarray:
-        """The law's packed parameters (a view): [gains, t_s, θ bounds, u_max]."""
-        return self._ev.params
+    y = StateEntry("Observer position y [rad].")
+    v = StateEntry("Observer velocity ẏ_r [rad/s].")
+    theta = StateEntry("θ̂_q (17,) of the controller for the next sample.")
+    theta_o = StateEntry("θ̄_q (17,) of the observer for the next sample.")
 
     def reset(self, meas: Measurements) -> None:
         """Observer at y = q(0), ẏ_r = 0; estimates at the nominal (no-load) values (MODEL.md §7)."""

@@ -8,7 +8,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.linalg import expm
 
-from .law import Law, LawEvaluator
+from .law import Law, LawEvaluator, LawRunner
 
 __all__ = ["DesiredTrajectory", "OutputDifferentiator", "quadruple_pole_gains", "differentiator_law"]
 
@@ -58,7 +58,7 @@ def differentiator_law() -> Law:
     return _LAW[0]
 
 
-class OutputDifferentiator:
+class OutputDifferentiator(LawRunner):
     """Eq. (13) for three joints, discretized exactly for a piecewise-linear input.
 
     ξ̇ = A ξ + b q_m with A = [[−a1, 1, 0, 0], [−a2, 0, 1, 0], [−a3, 0, 0, 1], [−a4, 0, 0, 0]],
@@ -90,8 +90,7 @@ class OutputDifferentiator:
         E = expm(aug * self.dt)
         self.A, self.b = A, a.copy()
         self.Ad, self.B0, self.B1 = E[:4, :4], E[:4, 4], E[:4, 5] if hold == "foh" else np.zeros(4)
-        self.law = differentiator_law()
-        self._ev = LawEvaluator(self.law)
+        self._ev = LawEvaluator(differentiator_law())
         self._ev.params[:] = self.law.params.pack({"Ad": self.Ad, "B0": self.B0, "B1": self.B1, "dt": self.dt})
         self._s = self.law.state.slices
 
@@ -104,15 +103,7 @@ class OutputDifferentiator:
         """ξ (4, 3): rows ξ1..ξ4 (a view of the law's state)."""
         return self._ev.state[self._s["xi"]].reshape(4, 3)
 
-    @property
-    def state(self) -> np.ndarray:
-        """The law's packed state (a view): [ξ (12), last q_m (3), started]."""
-        return self._ev.state
 
-    @property
-    def params(self) -> np.ndarray:
-        """The law's packed parameters (a view): [A_d (16), B0 (4), B1 (4), t_s]."""
-        return self._ev.params
 
     def reset(self, q_m0: npt.ArrayLike, qd_m0: npt.ArrayLike | None = None) -> None:
         """ξ1 = q_m(0), ξ2 = q̇_m(0) (0 unless given), ξ3 = ξ4 = 0 (MODEL.md §7; a restart

@@ -18,7 +18,7 @@ from hydroexo_sim.model import equations as eq
 from hydroexo_sim.model.exo_model import _geometry_key
 
 from .gains import IntentGains
-from .law import Law, LawEvaluator, projected_euler_step_expr
+from .law import Law, LawEvaluator, LawRunner, StateEntry, projected_euler_step_expr
 
 __all__ = ["IntentOutput", "MotionIntentController", "intent_law"]
 
@@ -79,7 +79,7 @@ def intent_law(model: ExoModel) -> Law:
     return _LAWS[key]
 
 
-class MotionIntentController:
+class MotionIntentController(LawRunner):
     """FARC (adaptive) or FDRC (``gains.without_adaptation()``) of eq. (9).
 
     x_m = x_ma + x_ms,  x_ma = −K̂_f ẋ1d + Δ̂1n,  x_ms = K1 z1 + x_msn,
@@ -96,8 +96,7 @@ class MotionIntentController:
         self.gamma = np.concatenate([gains.gamma_k_theta * self.kf0, gains.gamma_delta * self.kf0])
         self.lo = np.concatenate([self.kf0 * gains.k_theta_scale[0], gains.delta_min])
         self.hi = np.concatenate([self.kf0 * gains.k_theta_scale[1], gains.delta_max])
-        self.law = intent_law(model)
-        self._ev = LawEvaluator(self.law)
+        self._ev = LawEvaluator(intent_law(model))
         self._ev.params[:] = self.law.params.pack({
             "dt": self.dt, "force_scale": gains.desired_force_scale, "K1": self.K1,
             "robust_gain": gains.robust_gain * np.ones(3), "gamma": self.gamma, "lo": self.lo, "hi": self.hi})
@@ -109,25 +108,8 @@ class MotionIntentController:
     def adaptive(self) -> bool:
         return bool(np.any(self.gamma > 0))
 
-    @property
-    def theta_f(self) -> np.ndarray:
-        """θ̂_F = [K̂_θ, Δ̂1n] (6,) for the next sample (a copy)."""
-        return self._ev.state[self._s["theta_f"]].copy()
-
-    @property
-    def x1(self) -> np.ndarray:
-        """The force integral x1 (3,) so far (a copy)."""
-        return self._ev.state[self._s["x1"]].copy()
-
-    @property
-    def state(self) -> np.ndarray:
-        """The law's packed state (a view; layout ``self.law.state``)."""
-        return self._ev.state
-
-    @property
-    def params(self) -> np.ndarray:
-        """The law's packed parameters (a view; layout ``self.law.params``)."""
-        return self._ev.params
+    theta_f = StateEntry("θ̂_F = [K̂_θ, Δ̂1n] (6,) for the next sample.")
+    x1 = StateEntry("The force integral x1 (3,) so far.")
 
     def reset(self, x_e0: npt.ArrayLike, t0: float = 0.0) -> None:
         """Start at the exoskeleton's pose x_e(0): Δ̂1n(0) = x_e(0) (so x_m(0) = x_e(0)), x1 = 0."""
@@ -150,13 +132,12 @@ class MotionIntentController:
         if not self._reset_done:
             raise RuntimeError("MotionIntentController.update() before reset(x_e0)")
         ev, o = self._ev, self._o
-        before = ev.state.copy()
         ev.inputs[:] = meas.f_hm
-        out = ev.step().copy()
+        out = ev.evaluate().copy()
         x_m = out[o["x_m"]]
-        if out[o["valid"]][0] != 1.0:
-            ev.state[:] = before  # as if this sample never came
+        if out[o["valid"]][0] != 1.0:  # the state stays: as if this sample never came
             self.model.invkine(x_m)  # raises WorkspaceError naming why
+        ev.commit()
         self.t = t
         return IntentOutput(t, x_m, out[o["q_m"]], out[o["x1"]], out[o["z1"]], out[o["theta_f"]],
                             bool(out[o["clamped"]][0]))

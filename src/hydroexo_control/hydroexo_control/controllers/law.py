@@ -18,7 +18,8 @@ import numpy.typing as npt
 
 from hydroexo_sim.model.codegen import BufferedFunction, compiled
 
-__all__ = ["Layout", "Law", "LawEvaluator", "compiled_packed", "saturate_expr", "projected_euler_step_expr"]
+__all__ = ["Layout", "Law", "LawEvaluator", "LawRunner", "StateEntry", "compiled_packed", "saturate_expr",
+           "projected_euler_step_expr"]
 
 
 @dataclass(frozen=True)
@@ -133,13 +134,64 @@ class LawEvaluator:
         self._eval = self._f._eval
 
     def step(self) -> np.ndarray:
+        """Evaluate and move to the next state; the outputs (a view)."""
         self._eval()
         self.state[:] = self._next
         return self.outputs
 
+    def evaluate(self) -> np.ndarray:
+        """Evaluate without moving on (see :meth:`commit`); the outputs (a view)."""
+        self._eval()
+        return self.outputs
+
+    def commit(self) -> None:
+        """Move to the next state of the last :meth:`evaluate`."""
+        self.state[:] = self._next
+
     def output(self, name: str) -> np.ndarray:
         """A copy of the named output of the last step."""
         return self.outputs[self.law.outputs.slices[name]].copy()
+
+
+class StateEntry:
+    """A named entry of a :class:`LawRunner`'s law state as an attribute: read, a copy; written,
+    in place."""
+
+    def __init__(self, doc: str) -> None:
+        self.__doc__ = doc
+        self.name = ""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj: LawRunner | None, owner: type | None = None) -> Any:
+        if obj is None:
+            return self
+        return obj._ev.state[obj._ev.law.state.slices[self.name]].copy()
+
+    def __set__(self, obj: LawRunner, value: npt.ArrayLike) -> None:
+        obj._ev.state[obj._ev.law.state.slices[self.name]] = value
+
+
+class LawRunner:
+    """What the controller objects share: ``_ev`` evaluates their :class:`Law`; its packed state
+    and parameters are what the fused loop starts from."""
+
+    _ev: LawEvaluator
+
+    @property
+    def law(self) -> Law:
+        return self._ev.law
+
+    @property
+    def state(self) -> np.ndarray:
+        """The law's packed state (a view; layout ``self.law.state``)."""
+        return self._ev.state
+
+    @property
+    def params(self) -> np.ndarray:
+        """The law's packed parameters (a view; layout ``self.law.params``)."""
+        return self._ev.params
 
 
 def saturate_expr(u_raw: Any, u_max: Any) -> tuple[Any, Any]:

@@ -7,7 +7,7 @@ from hydroexo_sim.interfaces import Measurements
 
 from .differentiator import DesiredTrajectory
 from .gains import PidGains
-from .law import Law, LawEvaluator, saturate_expr
+from .law import Law, LawEvaluator, LawRunner, StateEntry, saturate_expr
 from .types import LowLevelOutput
 
 __all__ = ["PidController", "pid_law"]
@@ -35,7 +35,7 @@ def pid_law() -> Law:
     return _LAW[0]
 
 
-class PidController:
+class PidController(LawRunner):
     """u = −K_p z2 − K_I ∫z2 dt − K_d ż2 + VF ẋ_2d   [V], eq. (47).
 
     z2 = q − q̂_m, ż2 = q̇ − q̂̇_m from the encoder velocity, ẋ_2d = q̂̇_m (the differentiator's
@@ -48,28 +48,16 @@ class PidController:
 
     def __init__(self, gains: PidGains, dt: float, u_max: float):
         self.gains, self.dt, self.u_max = gains, float(dt), float(u_max)
-        self.law = pid_law()
-        self._ev = LawEvaluator(self.law)
+        self._ev = LawEvaluator(pid_law())
         self._ev.params[:] = self.law.params.pack({"kp": gains.kp * np.ones(3), "ki": gains.ki * np.ones(3),
                                                    "kd": gains.kd * np.ones(3), "vf": gains.vf * np.ones(3),
                                                    "dt": self.dt, "u_max": self.u_max})
         self._o = self.law.outputs.slices
         self.reset()
 
-    @property
-    def integral(self) -> np.ndarray:
-        """∫z2 dt [rad s] (a copy)."""
-        return self._ev.state.copy()
+    integral = StateEntry("∫z2 dt [rad s].")
 
-    @property
-    def state(self) -> np.ndarray:
-        """The law's packed state (a view): [∫z2 dt (3)]."""
-        return self._ev.state
 
-    @property
-    def params(self) -> np.ndarray:
-        """The law's packed parameters (a view): [K_p, K_I, K_d, VF (3 each), t_s, u_max]."""
-        return self._ev.params
 
     def reset(self, meas: Measurements | None = None) -> None:
         self._ev.state[:] = 0.0

@@ -99,16 +99,22 @@ def _simulate_compiled(scenario: Scenario, spec: RunSpec, gains: ControllerGains
     t0 = time.perf_counter()
     res = run_fused(rig, scenario, n, progress, chunk)
     wall = time.perf_counter() - t0
-    series = res.series
+    return _result(scenario, spec, rig, res.series, res.fault, res.fault_state, res.saturation_count, res.events,
+                   wall, progress)
+
+
+def _result(scenario: Scenario, spec: RunSpec, rig, series: dict, fault: str | None, fault_state: dict | None,
+            saturation_count: int, events: dict, wall: float, progress) -> RunResult:
+    """The run's metrics and result, whichever engine ran it."""
     if progress is not None:
         progress(series["t"][-1] if series["t"].size else 0.0, done=True)
     adaptive_q = isinstance(rig.motion.low_level, ArcController)
-    metrics = run_metrics(scenario, spec, series, res.fault, nominal_theta_q(rig.nominal) if adaptive_q else None,
-                          res.saturation_count, hydraulics_metrics(res.events, rig.plant.model.params))
-    metrics["fault_state"] = res.fault_state
+    metrics = run_metrics(scenario, spec, series, fault, nominal_theta_q(rig.nominal) if adaptive_q else None,
+                          saturation_count, hydraulics_metrics(events, rig.plant.model.params))
+    metrics["fault_state"] = fault_state
     metrics["wall_time_s"] = wall
     metrics["realtime_factor"] = (series["t"][-1] / wall) if wall > 0 and series["t"].size else None
-    return RunResult(scenario.name, spec, metrics, series, res.fault, wall)
+    return RunResult(scenario.name, spec, metrics, series, fault, wall)
 
 
 def _simulate_objects(scenario: Scenario, spec: RunSpec, gains: ControllerGains, nominal: ExoModel | None,
@@ -152,12 +158,5 @@ def _simulate_objects(scenario: Scenario, spec: RunSpec, gains: ControllerGains,
         if progress is not None:
             progress(plant.t)
     wall = time.perf_counter() - t0
-    series = record.series(scenario)
-    if progress is not None:
-        progress(series["t"][-1] if series["t"].size else 0.0, done=True)
-    metrics = run_metrics(scenario, spec, series, fault, nominal_theta_q(rig.nominal) if adaptive_q else None,
-                          low.saturation_count, hydraulics_metrics(plant.hydraulic_events(), plant.model.params))
-    metrics["fault_state"] = fault_state
-    metrics["wall_time_s"] = wall
-    metrics["realtime_factor"] = (series["t"][-1] / wall) if wall > 0 and series["t"].size else None
-    return RunResult(scenario.name, spec, metrics, series, fault, wall)
+    return _result(scenario, spec, rig, record.series(scenario), fault, fault_state, low.saturation_count,
+                   plant.hydraulic_events(), wall, progress)

@@ -30,7 +30,7 @@ from hydroexo_sim.model.params import ExoParams
 from hydroexo_sim.plant import HydraulicEvents, RuntimeParams, _step_key, fault_cause
 
 from ..controllers import ArcController
-from ..controllers.law import Law
+from ..controllers.law import Law, Layout
 from .record import tracking_reference
 from .rig import Rig
 from .scenario import Scenario
@@ -42,15 +42,10 @@ __all__ = ["CHUNK", "FusedResult", "run_fused", "fused_period", "fused_chunk"]
 CHUNK = 500
 
 # the record of one period (what the runner records, plus the flags and the state after the step)
-_RECORD = (("q", 3), ("p1", 3), ("p2", 3), ("x_h", 3), ("x_e", 3), ("f", 3), ("u", 3), ("q_ref", 3), ("x_m", 3),
+_RECORD = Layout((("q", 3), ("p1", 3), ("p2", 3), ("x_h", 3), ("x_e", 3), ("f", 3), ("u", 3), ("q_ref", 3), ("x_m", 3),
            ("theta_f", 6), ("theta_q", 17), ("theta_o", 17), ("saturated", 1), ("physical", 1), ("valid", 1),
-           ("x_next", 12), ("cylinders_next", 9))
-_REC = {}
-_i = 0
-for _name, _n in _RECORD:
-    _REC[_name] = slice(_i, _i + _n)
-    _i += _n
-_N_RECORD = _i
+           ("x_next", 12), ("cylinders_next", 9)))
+_REC, _N_RECORD = _RECORD.slices, _RECORD.size
 
 
 def _nan(n: int) -> ca.MX:
