@@ -24,7 +24,7 @@ import numpy as np
 from .interfaces import Measurements
 from .model import ExoModel
 from .model import equations as eq
-from .model.codegen import BufferedFunction, compiled
+from .model.codegen import SX_OPTIONS, BufferedFunction, compiled
 from .model.params import INERTIAL_FIELDS, ExoParams
 from .signals import Disturbance
 
@@ -214,7 +214,8 @@ def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function
 @lru_cache(maxsize=8)
 def _compiled_step(key: tuple, substeps: int, dt: float) -> ca.Function:
     """The C-compiled step of one geometry (cached in the process, and on disk by its source)."""
-    return compiled(_step_function_for(key, substeps, dt).expand())
+    f = _step_function_for(key, substeps, dt).expand()
+    return compiled(ca.Function(f.name(), f.sx_in(), f.call(f.sx_in()), SX_OPTIONS))
 
 
 @lru_cache(maxsize=8)
@@ -233,7 +234,8 @@ def _step_function_for(key: tuple, substeps: int, dt: float) -> ca.Function:
     p1d, p2d = eq.chamber_pressure_rates(p, q, qd, q_in1 + d31, q_in2 + d32)
     valve = ca.vertcat(q_in1, q_in2) - check + relief  # through the servo valve's metering edges
     # the state's derivative, then the flows integrated alongside it (they do not feed back)
-    rhs = ca.Function("rhs", [x, u, w, beta, P], [ca.vertcat(qd, qdd, p1d, p2d), ca.vertcat(valve, relief, check)])
+    rhs = ca.Function("rhs", [x, u, w, beta, P], [ca.vertcat(qd, qdd, p1d, p2d), ca.vertcat(valve, relief, check)],
+                      SX_OPTIONS)
     relief_open = ca.Function("relief_open", [x, P], [eq.relief_flow(p, x[6:12]) > 0])
     check_open = ca.Function("check_open", [x, P], [eq.check_flow(p, x[6:12]) > 0])
     if base.flow_law != "orifice":  # no relief or check valves: never open

@@ -35,7 +35,7 @@ import numpy as np
 from hydroexo_sim.interfaces import Measurements
 from hydroexo_sim.model import ExoModel
 from hydroexo_sim.model import equations as eq
-from hydroexo_sim.model.codegen import BufferedFunction
+from hydroexo_sim.model.codegen import SX_OPTIONS, BufferedFunction
 from hydroexo_sim.model.exo_model import _geometry_key
 
 from .differentiator import DesiredTrajectory
@@ -182,7 +182,8 @@ class ArcKernel:
         step = ca.Function("arc", [ca.vertcat(y, v, th, tho), ca.vertcat(q, qd, p1, p2, f, xi),
                                    ca.vertcat(gp, dt, lo, hi, u_max)],
                            [ca.vertcat(outs["y_next"], outs["v_next"], theta_next, theta_o_next),
-                            ca.vertcat(*diag.values())], ["state", "inputs", "params"], ["next_state", "outputs"])
+                            ca.vertcat(*diag.values())], ["state", "inputs", "params"], ["next_state", "outputs"],
+                           SX_OPTIONS)
         self.law = Law("arc", layouts[0], layouts[1], layouts[2], out_layout, step)
         # the packed law, its VM and its C form (tests hold both equal)
         self.kernel_packed_vm = self.law.packed()

@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
-from hydroexo_sim.model.codegen import BufferedFunction, compiled
+from hydroexo_sim.model.codegen import SX_OPTIONS, BufferedFunction, compiled
 
 __all__ = ["Layout", "Law", "LawEvaluator", "LawRunner", "StateEntry", "compiled_packed", "saturate_expr",
            "projected_euler_step_expr"]
@@ -94,7 +94,7 @@ class Law:
         p, pp = lp.symbols("params")
         nxt, out = body(sp, up, pp)
         f = ca.Function(name, [s, u, p], [_column(ls, nxt), _column(lo, out)], ["state", "inputs", "params"],
-                        ["next_state", "outputs"])
+                        ["next_state", "outputs"], SX_OPTIONS)
         return cls(name, ls, li, lp, lo, f)
 
     def packed(self) -> ca.Function:
@@ -102,7 +102,7 @@ class Law:
         x = ca.SX.sym("x", self.state.size + self.inputs.size + self.params.size)
         a, b = self.state.size, self.state.size + self.inputs.size
         nxt, out = self.step(x[0:a], x[a:b], x[b:])
-        return ca.Function(f"{self.name}_packed", [x], [ca.vertcat(nxt, out)])
+        return ca.Function(f"{self.name}_packed", [x], [ca.vertcat(nxt, out)], SX_OPTIONS)
 
 
 _PACKED: dict[int, tuple[Law, ca.Function]] = {}

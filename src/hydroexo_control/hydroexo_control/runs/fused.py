@@ -25,7 +25,7 @@ import numpy as np
 from hydroexo_sim import PlantFault
 from hydroexo_sim.model import WorkspaceError
 from hydroexo_sim.model import equations as eq
-from hydroexo_sim.model.codegen import compiled
+from hydroexo_sim.model.codegen import SX_OPTIONS, compiled
 from hydroexo_sim.model.params import ExoParams
 from hydroexo_sim.plant import HydraulicEvents, RuntimeParams, _step_key, fault_cause
 
@@ -54,7 +54,8 @@ def _nan(n: int) -> ca.MX:
 
 def fused_period(plant_step: ca.Function, plant_params: ExoParams, intent: Law | None, differentiator: Law, low: Law,
                  low_kind: str, n_w: int) -> ca.Function:
-    """period(S, w, c) -> (S_next, record) for one control period (MX, calling the laws' steps).
+    """period(S, w, c) -> (S_next, record) for one control period (the laws' steps, composed and
+    expanded to one SX graph).
 
     S = [x (12), events, intent state, differentiator state, low-level state];
     w = [vec(W) (n_w), β (7), noise (15), x_2d(t_k) (3)]; c = [plant runtime parameters, intent,
@@ -106,8 +107,12 @@ def fused_period(plant_step: ca.Function, plant_params: ExoParams, intent: Law |
     x_next, cyl, physical, ev_next = out[0:12], out[12:21], out[24], out[25:25 + n_ev]
     record = ca.vertcat(q, p1, p2, x_h, x_e, f_true, u, xi[0:3], x_m, theta_f, theta_q, theta_o,
                         ca.mmax(lo_parts["saturated"]), physical, valid, x_next, cyl)
-    return ca.Function("fused_period", [S, w, c], [ca.vertcat(x_next, ev_next, si_next, sd_next, sl_next), record],
-                       ["S", "w", "c"], ["S_next", "record"])
+    period = ca.Function("fused_period", [S, w, c], [ca.vertcat(x_next, ev_next, si_next, sd_next, sl_next), record],
+                         ["S", "w", "c"], ["S_next", "record"])
+    # one flat SX graph, common subexpressions once: a 20 s FARC+C3 run 0.36 -> 0.30 s (gcc: 4 -> 9 s, once)
+    flat = period.expand()
+    return ca.Function("fused_period", flat.sx_in(), flat.call(flat.sx_in()), ["S", "w", "c"], ["S_next", "record"],
+                       SX_OPTIONS)
 
 
 @dataclass

@@ -20,7 +20,13 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["compiled", "cache_dir", "codegen_enabled", "BufferedFunction", "NumpyFunction"]
+__all__ = ["compiled", "cache_dir", "codegen_enabled", "BufferedFunction", "NumpyFunction", "SX_OPTIONS"]
+
+#: options of every SX function that is evaluated per sample: common subexpressions (e.g. the
+#: sines of q that the mass matrix, the contact pose and the cylinder geometry each take) are
+#: computed once. Results equal to rounding: over 5 s of each of six Set1/3/4 runs, one valve
+#: command sample in 5000 of FARC+C3 moved by 2e-14 (relative); every other series bitwise equal.
+SX_OPTIONS = {"cse": True}
 
 _LOADED: dict[str, ca.Function] = {}
 
