@@ -34,6 +34,9 @@ def test_quick_bench_reports_every_quantity(tmp_path, capsys):
     assert "rate_hz" in ros["realtime"] and "latency_ms_p99" in ros["realtime"]
     assert "per-tick compute" in capsys.readouterr().out
     assert res["platform"]["default"]["wakeups"] == 500
+    floor = res["transport_floor"]
+    assert floor["hops"] == 7 and len(floor["runs"]) == 1
+    assert floor["runs"][0]["returned"] > 0 and floor["cpu_cores"] > 0
 
 
 def test_the_tuned_realtime_measurement_runs_when_permitted():

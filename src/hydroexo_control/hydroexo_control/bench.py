@@ -33,7 +33,7 @@ from .nodes.compose import COMPONENTS, LOOP
 from .realtime import fifo_priority
 from .runs import RunSpec, build_rig, load_scenario, scenario_gains
 
-__all__ = ["main", "tick_times", "batch", "ros_graph"]
+__all__ = ["main", "tick_times", "batch", "ros_graph", "transport_floor"]
 
 
 def _stats_us(samples) -> dict:
@@ -210,6 +210,30 @@ def _ring(tmp: Path, layout: str, seconds: float, env, tuned: bool = False) -> d
                 p.wait()
 
 
+#: messages the loop process publishes per sample, each taken in the same process: the plant's
+#: joint_states, actuator_state, wrench and plant_truth, the intent's motion_intent, the motion
+#: node's valve_command and controller_state (bringup --layout loop)
+LOOP_MESSAGES_PER_SAMPLE = 7
+
+
+def transport_floor(seconds: float, repeats: int) -> dict:
+    """The CPU of rclpy's transport alone at 1 kHz: a bare ring of :data:`LOOP_MESSAGES_PER_SAMPLE`
+    hops, all in one process (one publish and one take per hop, no control code), ``repeats``
+    times: what the loop process would use if its nodes computed nothing."""
+    n = LOOP_MESSAGES_PER_SAMPLE
+    runs = []
+    with tempfile.TemporaryDirectory() as d:
+        env = _env(Path(d))
+        for _ in range(repeats):
+            out = subprocess.run([sys.executable, "-m", "hydroexo_control.bench_ring", ",".join(map(str, range(n))),
+                                  str(n), str(seconds)], env=env, capture_output=True, text=True,
+                                 timeout=120 + seconds)
+            runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    cores = [r["cpu_cores_process0"] for r in runs if isinstance(r.get("cpu_cores_process0"), (int, float))]
+    return {"hops": n, "cpu_cores": statistics.median(cores) if cores else None,
+            "rate_hz": statistics.median(r["rate_hz"] for r in runs if r.get("rate_hz")), "runs": runs}
+
+
 def ros_graph(lockstep_s: float, realtime_s: float, ring_s: float, repeats: int, layouts,
               tuned_layout: str | None = None) -> dict:
     """For every process layout: lockstep throughput, realtime timing and the bare 3-hop ring laid
@@ -318,6 +342,11 @@ def _table(res: dict) -> str:
                   f"{g['latency_p99_ratio_to_bare_ring'] or nan:.2f}",
                   "  CPU per process (realtime, cores, median of the runs): "
                   + json.dumps({p: round(c, 2) for p, c in rt["cpu_cores_per_process"].items()})]
+    floor = res.get("transport_floor")
+    if floor is not None:
+        lines += ["", f"transport floor: bare rclpy ring of {floor['hops']} hops in one process (the loop process's "
+                      f"publishes and takes per sample, no control code): {floor['cpu_cores'] or nan:.2f} cores at "
+                      f"{floor['rate_hz'] or nan:.0f} Hz"]
     return "\n".join(lines)
 
 
@@ -350,6 +379,7 @@ def main(argv=None) -> int:
             res["platform"]["tuned"] = platform_probe(5.0, tuned=True)
         res["ros"] = ros_graph(lockstep_s=0.3 if q else 5.0, realtime_s=0.5 if q else 5.0, ring_s=0.5 if q else 5.0,
                                repeats=1 if q else 3, layouts=layouts, tuned_layout=DEFAULT_LAYOUT if tuned else None)
+        res["transport_floor"] = transport_floor(0.5 if q else 5.0, 1 if q else 3)
     res["bench_wall_s"] = time.perf_counter() - t0
     print(_table(res))
     if args.out:
