@@ -1,6 +1,7 @@
 """The C-compiled kernels compute exactly what the CasADi VM (the reference) computes."""
 import casadi as ca
 import numpy as np
+import pytest
 
 from hydroexo_control.controllers.arc import arc_kernel
 from hydroexo_sim import plant as plant_module
@@ -70,10 +71,15 @@ def test_numpy_function_equals_the_casadi_call_for_every_model_function():
             ref = f(*args)
             ref = [ref] if f.n_out() == 1 else ref
             got = fast(*args)
-            assert len(got) == f.n_out()
-            for r, g in zip(ref, got):
+            # columns also as 1-D arrays, as the per-sample callers pass them (assigned directly)
+            got_1d = fast(*[a.ravel() if a.shape[1] == 1 else a for a in args])
+            assert len(got) == len(got_1d) == f.n_out()
+            for r, g, g1 in zip(ref, got, got_1d):
                 r = np.asarray(ca.densify(r).full())
                 np.testing.assert_array_equal(g, r.ravel() if r.shape[1] == 1 else r, err_msg=name)
+                np.testing.assert_array_equal(g1, g, err_msg=name)
         out = fast(*args)[0]
         out += 1.0  # a returned array is the caller's own: the next call must not change it
         assert not np.shares_memory(out, fast(*args)[0])
+        with pytest.raises(ValueError, match="expected"):
+            fast(*args[:-1])

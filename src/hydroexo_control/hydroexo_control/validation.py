@@ -24,15 +24,9 @@ def validate_measurements(m: Measurements, p_max: float, t_prev: float | None = 
     0 < q2 < π, and every cylinder on the working side of its dead point (moment arm > 0).
     """
     names = ("q", "qd", "p1", "p2", "f_hm") if pressures else ("q", "qd", "f_hm")
+    if _plainly_usable(m, names, p_max, t_prev, model, pressures):
+        return
     arrays = [np.asarray(getattr(m, name), dtype=float) for name in names]
-    # fast path (every sample): one test over everything; the slow path below names the culprit
-    if all(a.shape == (3,) for a in arrays) and math.isfinite(m.t) and (t_prev is None or m.t >= t_prev):
-        stacked = np.concatenate(arrays)
-        p = stacked[6:12] if pressures else stacked[:0]
-        knee = stacked[1]  # q2
-        if (np.isfinite(stacked).all() and (p >= 0.0).all() and (p <= p_max).all()
-                and (model is None or (0.0 < knee < math.pi and (model.moment_arm(stacked[0:3]) > 0.0).all()))):
-            return
     if not np.isfinite(m.t):
         raise MeasurementError(f"stamp is not finite: {m.t!r}")
     if t_prev is not None and m.t < t_prev:
@@ -53,3 +47,22 @@ def validate_measurements(m: Measurements, p_max: float, t_prev: float | None = 
         if np.any(h <= 0.0):
             raise MeasurementError(f"posture outside the workspace: cylinder {int(np.argmin(h))} past its dead point "
                                    f"(q = {q.tolist()})")
+
+
+def _plainly_usable(m: Measurements, names: tuple[str, ...], p_max: float, t_prev: float | None, model,
+                    pressures: bool) -> bool:
+    """The every-sample test: True only for float64 arrays of shape (3,) that pass every check of
+    :func:`validate_measurements` (anything else goes to its slow path, which names the culprit).
+    On Python floats: a tenth of the cost of the same tests through numpy on 3-vectors."""
+    values: list[float] = []
+    for name in names:
+        a = getattr(m, name)
+        if type(a) is not np.ndarray or a.shape != (3,) or a.dtype != np.float64:
+            return False
+        values += a.tolist()
+    t = m.t
+    if not (math.isfinite(t) and (t_prev is None or t >= t_prev) and all(map(math.isfinite, values))):
+        return False
+    if pressures and not all(0.0 <= p <= p_max for p in values[6:12]):
+        return False
+    return model is None or (0.0 < values[1] < math.pi and min(model.moment_arm(m.q).tolist()) > 0.0)

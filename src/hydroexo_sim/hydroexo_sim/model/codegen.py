@@ -116,6 +116,7 @@ class NumpyFunction:
         self._out = [np.zeros(f.numel_out(i)) for i in range(f.n_out())]
         self._shape = [(f.size1_out(i),) if f.size2_out(i) == 1 else (f.size1_out(i), f.size2_out(i))
                        for i in range(f.n_out())]
+        self._columns = all(len(s) == 1 for s in self._shape)
         self._buf, self._eval = self.function.buffer()
         for i, a in enumerate(self._in):
             self._buf.set_arg(i, a.data)
@@ -123,7 +124,12 @@ class NumpyFunction:
             self._buf.set_res(i, a.data)
 
     def __call__(self, *args: npt.ArrayLike) -> list[np.ndarray]:
-        for dst, x in zip(self._in, args, strict=True):
-            dst[:] = np.ravel(x, order="F")
+        if len(args) != len(self._in):
+            raise ValueError(f"{self.function.name()}: expected {len(self._in)} arguments, got {len(args)}")
+        for dst, x in zip(self._in, args):
+            # a 1-D array is its own column-major ravel: assigned directly (the common case per sample)
+            dst[:] = x if type(x) is np.ndarray and x.ndim == 1 else np.ravel(x, order="F")
         self._eval()
+        if self._columns:
+            return [y.copy() for y in self._out]
         return [y.reshape(s, order="F").copy() if len(s) == 2 else y.copy() for y, s in zip(self._out, self._shape)]
