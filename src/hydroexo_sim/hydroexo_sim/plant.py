@@ -29,7 +29,7 @@ from .model.params import INERTIAL_FIELDS, ExoParams
 from .signals import Disturbance
 
 __all__ = ["HydraulicExoPlant", "HydraulicEvents", "PlantDisturbances", "PlantFault", "MeasurementNoise", "PlantTruth",
-           "with_substeps", "fault_cause", "RuntimeParams"]
+           "with_substeps", "fault_cause", "RuntimeParams", "measurement_expr"]
 
 
 _HUMAN_BLOCK = 100  # control periods of human motion per call: as cheap per step as 1000 (0.5 µs), and
@@ -190,6 +190,46 @@ class RuntimeParams:
         return sym[name] if name in sym else getattr(self.__dict__["_p"], name)
 
 
+def measurement_expr(p: Any, x: Any, x_h: Any, d1: Any, noise: Any, noisy: Any) -> tuple[Any, Any, Any]:
+    """What the sensors read at state x (12) = [q, q̇, P1, P2], the one definition (the plant's
+    :meth:`~HydraulicExoPlant.measure` runs it compiled, the fused loop inlines it):
+
+    (reading (15) = [q, q̇, P1, P2, F_hm] + ``noise`` (15), the pressure sensors reading within
+    [0, p.p_sensor_max] where ``noisy``; F_hm (3) = K (x_h − x_e) + D̃1 of (1), noise-free; x_e (3)).
+    """
+    q, qd, p1, p2 = x[0:3], x[3:6], x[6:9], x[9:12]
+    x_e = eq.contact_pose(p, q)
+    f_hm = eq.interaction_force(p, x_h, x_e, d1)
+    full_scale = p.p_sensor_max
+
+    def sensor(v: Any, n: Any) -> Any:
+        r = v + n
+        return ca.if_else(noisy, ca.if_else(r < 0, 0, ca.if_else(r > full_scale, full_scale, r)), v)
+
+    reading = ca.vertcat(q + noise[0:3], qd + noise[3:6], sensor(p1, noise[6:9]), sensor(p2, noise[9:12]),
+                         f_hm + noise[12:15])
+    return reading, f_hm, x_e
+
+
+# the packed input of the compiled measurement: x (12), x_h (3), D̃1 (3), noise (15), runtime
+# parameters, noisy (1)
+_M_X, _M_XH, _M_D1, _M_NOISE = slice(0, 12), slice(12, 15), slice(15, 18), slice(18, 33)
+_M_PARAMS = slice(33, 33 + _N_RUNTIME)
+_M_NOISY = 33 + _N_RUNTIME
+
+
+@lru_cache(maxsize=8)
+def _compiled_measurement(key: tuple) -> ca.Function:
+    """:func:`measurement_expr` of one geometry, packed in and out ([reading, F_hm, x_e]), in C."""
+    fields = dict(key) | {name: np.zeros(n) if n > 1 else 0.0 for name, n in RUNTIME_PARAMS} | {
+        "load_mass": 0.0, "load_at": 0.0} | dict.fromkeys(INERTIAL_FIELDS, 1.0)  # not in the measurement
+    base = ExoParams(**{k: np.array(v) if isinstance(v, tuple) else v for k, v in fields.items()})
+    packed = ca.SX.sym("in", _M_NOISY + 1)
+    reading, f_hm, x_e = measurement_expr(RuntimeParams(base, packed[_M_PARAMS]), packed[_M_X], packed[_M_XH],
+                                          packed[_M_D1], packed[_M_NOISE], packed[_M_NOISY])
+    return compiled(ca.Function("plant_measurement", [packed], [ca.vertcat(reading, f_hm, x_e)], SX_OPTIONS))
+
+
 def _step_key(p: ExoParams) -> tuple:
     """What the compiled step depends on: every parameter but β's and the runtime ones."""
     skip = {name for name, _ in RUNTIME_PARAMS} | {"load_mass", "load_at"} | set(INERTIAL_FIELDS)
@@ -330,6 +370,9 @@ class HydraulicExoPlant:
         self._u = np.zeros(3)
         self._truth_key, self._truth = None, None
         self._wrench_of, self._wrench = None, None
+        self._sensors = BufferedFunction(_compiled_measurement(_step_key(model.params)))
+        self._sensors.x[_M_PARAMS] = runtime_values(model.params)
+        self._sensors.x[_M_NOISY] = 0.0 if noise.is_zero else 1.0
         self.fault: PlantFault | None = None
 
     # ------------------------------------------------------------------ state
@@ -538,25 +581,27 @@ class HydraulicExoPlant:
     def interaction_wrench(self) -> np.ndarray:
         """F_hm = K (x_h − x_e) + D̃1 at the current time (3,) [N, N, N m], noise-free."""
         tr = self.truth()
-        if self._wrench_of is not tr:  # once per sample
-            self._wrench = self.model.params.K * (tr.x_h - tr.x_e) + self.disturbances.d1(self.t)
-            self._wrench_of = tr
+        if self._wrench_of is not tr:  # once per sample (measure() computes it too)
+            self._evaluate_sensors(tr, np.zeros(15))
         return self._wrench.copy()
 
     def measure(self) -> Measurements:
-        """What the exoskeleton's sensors report now (with measurement noise if configured)."""
-        x = self._x.copy()  # one copy, four views of it
-        q, qd, p1, p2, f = x[0:3], x[3:6], x[6:9], x[9:12], self.interaction_wrench()
-        n = self.noise
-        if not n.is_zero:
-            r = self._rng
-            q = q + n.q_rad * r.standard_normal(3)
-            qd = qd + n.qd_rad_per_s * r.standard_normal(3)
-            full_scale = self.model.params.p_sensor_max  # a pressure sensor reads within [0, full scale]
-            p1 = np.clip(p1 + n.pressure_Pa * r.standard_normal(3), 0.0, full_scale)
-            p2 = np.clip(p2 + n.pressure_Pa * r.standard_normal(3), 0.0, full_scale)
-            f = f + np.array([n.force_N, n.force_N, n.torque_N_m]) * r.standard_normal(3)
-        return Measurements(self.t, q, qd, p1, p2, f)
+        """What the exoskeleton's sensors report now (with measurement noise if configured):
+        :func:`measurement_expr`, compiled; the noise drawn as :meth:`noise_draws` draws it."""
+        noise = np.zeros(15) if self.noise.is_zero else self.noise_draws(self._rng, 1)[0]
+        r = self._evaluate_sensors(self.truth(), noise)  # one copy, five views of it
+        return Measurements(self.t, r[0:3], r[3:6], r[6:9], r[9:12], r[12:15])
+
+    def _evaluate_sensors(self, tr: PlantTruth, noise: np.ndarray) -> np.ndarray:
+        """The reading (15,) at the current state with ``noise``; keeps F_hm for interaction_wrench."""
+        s = self._sensors
+        s.x[_M_X] = self._x
+        s.x[_M_XH] = tr.x_h
+        s.x[_M_D1] = self.disturbances.d1(self.t)
+        s.x[_M_NOISE] = noise
+        y = s(s.x)
+        self._wrench, self._wrench_of = y[15:18], tr
+        return y[0:15]
 
 
 def with_substeps(plant: HydraulicExoPlant, substeps: int) -> HydraulicExoPlant:

@@ -24,10 +24,9 @@ import numpy as np
 
 from hydroexo_sim import PlantFault
 from hydroexo_sim.model import WorkspaceError
-from hydroexo_sim.model import equations as eq
 from hydroexo_sim.model.codegen import SX_OPTIONS, compiled
 from hydroexo_sim.model.params import ExoParams
-from hydroexo_sim.plant import HydraulicEvents, RuntimeParams, _step_key, fault_cause
+from hydroexo_sim.plant import HydraulicEvents, RuntimeParams, _step_key, fault_cause, measurement_expr
 
 from ..controllers import ArcController
 from ..controllers.law import Law, Layout
@@ -59,7 +58,7 @@ def fused_period(plant_step: ca.Function, plant_params: ExoParams, intent: Law |
 
     S = [x (12), events, intent state, differentiator state, low-level state];
     w = [vec(W) (n_w), β (7), noise (15), x_2d(t_k) (3)]; c = [plant runtime parameters, intent,
-    differentiator and low-level parameters, noisy (0/1), pressure sensor full scale [Pa]].
+    differentiator and low-level parameters, noisy (0/1)].
     """
     n_ev = HydraulicEvents.SIZE
     n_i = intent.state.size if intent is not None else 0
@@ -69,23 +68,16 @@ def fused_period(plant_step: ca.Function, plant_params: ExoParams, intent: Law |
     w = ca.MX.sym("w", n_w + 7 + 15 + 3)
     Wv, beta, noise, x_2d = ca.vertsplit(w, [0, n_w, n_w + 7, n_w + 22, n_w + 25])
     n_r = plant_step.nnz_in(0) - 12 - 3 - 7 - n_ev - n_w
-    c_sizes = [n_r, intent.params.size if intent is not None else 0, differentiator.params.size, low.params.size, 1, 1]
+    c_sizes = [n_r, intent.params.size if intent is not None else 0, differentiator.params.size, low.params.size, 1]
     c = ca.MX.sym("c", sum(c_sizes))
-    R, pi, pd, pl, noisy, full_scale = ca.vertsplit(c, list(np.cumsum([0] + c_sizes)))
+    R, pi, pd, pl, noisy = ca.vertsplit(c, list(np.cumsum([0] + c_sizes)))
 
-    q, qd, p1, p2 = x[0:3], x[3:6], x[6:9], x[9:12]
+    q, p1, p2 = x[0:3], x[6:9], x[9:12]
     x_h, d1 = Wv[0:3], Wv[3:6]
     # ExoParams with K, β_e, ... as the symbols the plant step takes (duck-typed: the equations read attributes)
     machine = cast(ExoParams, RuntimeParams(plant_params, R))
-    x_e = eq.contact_pose(machine, q)
-    f_true = eq.interaction_force(machine, x_h, x_e, d1)  # F_hm of (1)
-    q_s, qd_s, f_s = q + noise[0:3], qd + noise[3:6], f_true + noise[12:15]
-
-    def sensor(p: ca.MX, n: ca.MX) -> ca.MX:  # a pressure sensor reads within [0, full scale] (only where noise is on)
-        v = p + n
-        return ca.if_else(noisy, ca.if_else(v < 0, 0, ca.if_else(v > full_scale, full_scale, v)), p)
-
-    p1_s, p2_s = sensor(p1, noise[6:9]), sensor(p2, noise[9:12])
+    reading, f_true, x_e = measurement_expr(machine, x, x_h, d1, noise, noisy)  # the plant's sensors
+    q_s, qd_s, p1_s, p2_s, f_s = ca.vertsplit(reading, [0, 3, 6, 9, 12, 15])
 
     if intent is not None:
         si_next, io = intent.step(si, f_s, pi)
@@ -186,8 +178,7 @@ def run_fused(rig: Rig, scenario: Scenario, n_steps: int, progress: Callable[[fl
                          intent.state if intent is not None else np.zeros(0), motion.differentiator.state, low.state])
     chunk.S0[:] = S0
     chunk.c[:] = np.concatenate([plant.step_constants(), intent.params if intent is not None else np.zeros(0),
-                                 motion.differentiator.params, low.params,
-                                 [0.0 if plant.noise.is_zero else 1.0, model.params.p_sensor_max]])
+                                 motion.differentiator.params, low.params, [0.0 if plant.noise.is_zero else 1.0]])
     rng = plant.noise_generator()  # the object loop's next measure() draws from here
     t0, dt = plant.t, plant.dt
     n_periods = n_steps + 1
