@@ -6,7 +6,7 @@ import pytest
 from hydroexo_control.controllers.arc import arc_kernel
 from hydroexo_sim import plant as plant_module
 from hydroexo_sim.model import ExoModel
-from hydroexo_sim.model.codegen import BufferedFunction, compiled
+from hydroexo_sim.model.codegen import BufferedFunction
 
 
 def _random_inputs(f, rng, n=20):
@@ -27,8 +27,8 @@ def test_compiled_arc_kernel_equals_the_vm():
 
 def test_compiled_plant_step_equals_the_vm():
     m = ExoModel.default()
-    f = plant_module._rk4_step_function(m, 4, 1e-3).expand()
-    g = BufferedFunction(compiled(f))
+    f = plant_module._rk4_step_function(m, 4, 1e-3).expand()  # the VM, without common-subexpression elimination
+    g = BufferedFunction(plant_module._compiled_step(plant_module._step_key(m.params), 4, 1e-3))  # what plants run
     rng = np.random.default_rng(4)
     for _ in range(20):
         x = np.zeros(f.nnz_in(0))

@@ -190,3 +190,57 @@ def test_runtime_parameters_take_effect_without_a_new_compiled_step():
         plant.step(np.array([1.0, 1.0, 1.0]) * 1e-3)  # a tiny opening: the pressures barely move the joints
         changes.append(plant.state["p1"] - p0)
     np.testing.assert_allclose(changes[1] / changes[0], 3.0, rtol=0.05)
+
+
+def test_the_sensors_read_state_plus_noise_with_pressures_clipped_to_the_sensor_range(model):
+    """measure() (plant.measurement_expr, compiled) against the rule written out in numpy: each of
+    [q, q̇, P1, P2, F_hm] plus its noise, drawn in noise_draws' order; a pressure sensor reads
+    within [0, p_sensor_max]; F_hm = K (x_h − x_e) + D̃1 noise-free (interaction_wrench)."""
+    p = model.params
+    noise = MeasurementNoise(q_rad=1e-3, qd_rad_per_s=1e-2, pressure_Pa=0.3 * p.p_sensor_max, force_N=2.0,
+                             torque_N_m=0.2, seed=11)
+    d1 = Disturbance(offset=(3.0, -2.0, 0.5), amplitude=(1.0, 1.0, 0.1), frequency_hz=2.0)
+    plant = make_plant(model, noise=noise, disturbances=PlantDisturbances(d1=d1))
+    q = np.array([-2.2, 0.5, -0.3])
+    # chambers near 0 and near the sensors' full scale, so that noise pushes readings past both ends
+    plant.set_state(0.37, q, np.array([0.1, -0.2, 0.3]), np.array([0.02, 0.98, 0.5]) * p.p_sensor_max,
+                    np.array([0.97, 0.03, 0.5]) * p.p_sensor_max)
+    std = np.repeat([noise.q_rad, noise.qd_rad_per_s, noise.pressure_Pa, noise.pressure_Pa, 0.0], 3)
+    std[12:15] = [noise.force_N, noise.force_N, noise.torque_N_m]
+    clipped_low = clipped_high = 0
+    for _ in range(40):
+        rng = plant.noise_generator()
+        x = np.concatenate(list(plant.state.values()))
+        truth = plant.truth()
+        f_hm = p.K * (truth.x_h - model.contact_pose(x[0:3])) + d1(plant.t)
+        raw = np.concatenate([x, f_hm]) + std * rng.standard_normal(15)
+        expected = raw.copy()
+        expected[6:12] = np.clip(raw[6:12], 0.0, p.p_sensor_max)
+        m = plant.measure()
+        got = np.concatenate([m.q, m.qd, m.p1, m.p2, m.f_hm])
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(plant.interaction_wrench(), f_hm, rtol=1e-12, atol=1e-12)
+        clipped_low += int(np.sum(raw[6:12] < 0))
+        clipped_high += int(np.sum(raw[6:12] > p.p_sensor_max))
+        plant.step(np.zeros(3))
+    assert clipped_low > 5 and clipped_high > 5  # both ends of the range were exercised
+    quiet = make_plant(model)
+    quiet.set_state(0.0, q, np.zeros(3), np.full(3, 1.2 * p.p_sensor_max), np.full(3, -1.0))
+    m = quiet.measure()  # without noise a reading is the state itself, not clipped (validation refuses it)
+    np.testing.assert_array_equal(m.p1, np.full(3, 1.2 * p.p_sensor_max))
+    np.testing.assert_array_equal(m.p2, np.full(3, -1.0))
+
+
+def test_the_compiled_measurement_equals_its_casadi_graph(model, monkeypatch):
+    from hydroexo_sim import plant as plant_module
+
+    key = plant_module._step_key(model.params)
+    native = plant_module._compiled_measurement(key)
+    monkeypatch.setenv("HYDROEXO_CODEGEN", "0")
+    vm = plant_module._compiled_measurement.__wrapped__(key)
+    assert vm is not native
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        x = rng.uniform(-1, 1, native.nnz_in(0)) * 1e3
+        x[plant_module._M_NOISY] = float(rng.integers(2))
+        np.testing.assert_allclose(np.asarray(native(x)).ravel(), np.asarray(vm(x)).ravel(), rtol=1e-13, atol=1e-9)

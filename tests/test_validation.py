@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from hydroexo_control.validation import MeasurementError, validate_measurements
+from hydroexo_control.validation import MeasurementError, _plainly_usable, validate_measurements
 from hydroexo_sim.interfaces import Measurements
 from hydroexo_sim.model import ExoModel
 
@@ -36,6 +36,10 @@ def allowed(fields: dict, t: float, t_prev, model, pressures: bool) -> bool:
     return True
 
 
+class Sub(np.ndarray):
+    """An ndarray subclass (the fast path leaves it to the slow one)."""
+
+
 def nominal() -> dict:
     return {"q": np.array([-2.2, 0.4, -0.2]), "qd": np.array([0.1, -0.2, 0.3]),
             "p1": np.full(3, 2.0e6), "p2": np.full(3, 1.0e6), "f_hm": np.array([5.0, -3.0, 0.5])}
@@ -48,7 +52,7 @@ def corrupt(rng: np.random.Generator, fields: dict) -> dict:
         a = np.array(fields[name], dtype=float).ravel()
         if a.size != 3:  # corrupted already
             continue
-        kind = rng.integers(10)
+        kind = rng.integers(11)
         i = rng.integers(3)
         if kind == 0:
             a[i] = rng.choice([np.nan, np.inf, -np.inf])
@@ -74,7 +78,12 @@ def corrupt(rng: np.random.Generator, fields: dict) -> dict:
             fields[name] = np.round(np.nan_to_num(a, posinf=9e6, neginf=-9e6)).astype(int)
             continue
         elif kind == 8:
-            fields[name] = a.reshape(3, 1)
+            odd = (a.reshape(3, 1), np.array(a[0]), a > 0, a.view(Sub), a.astype(">f8"))  # shapes, dtypes, types
+            fields[name] = odd[rng.integers(len(odd))]
+            continue
+        elif kind == 9:
+            if np.size(fields["q"]) == 3:  # a knee at exactly -0.0
+                fields["q"] = np.array([np.ravel(fields["q"])[0], -0.0, np.ravel(fields["q"])[2]], dtype=float)
             continue
         else:
             a[i] *= rng.uniform(-2, 2)
@@ -91,9 +100,15 @@ def test_exactly_the_samples_the_rules_allow_pass(pressures, with_model):
     for _ in range(1500):
         fields = nominal() if rng.random() < 0.1 else corrupt(rng, nominal())
         t = float(rng.choice([1.0, 1.0, 1.0, np.nan, np.inf, 0.5]))
-        t_prev = rng.choice([None, 0.9, 1.0, 1.2])
+        t_prev = rng.choice([None, 0.9, 1.0, 1.2, np.nan])
         expected = allowed(fields, t, t_prev, model, pressures)
         m = Measurements(t, *(fields[n] for n in NAMES))
+        names = NAMES if pressures else ("q", "qd", "f_hm")
+        fast = _plainly_usable(m, names, P_MAX, t_prev, model, pressures)
+        assert not fast or expected, (fields, t, t_prev)  # the fast path never lets a bad sample through
+        if all(type(fields[n]) is np.ndarray and fields[n].dtype == np.float64 and fields[n].shape == (3,)
+               for n in names):
+            assert fast == expected, (fields, t, t_prev)  # and decides every plain sample itself
         try:
             validate_measurements(m, P_MAX, t_prev, model, pressures=pressures)
             got = True

@@ -210,16 +210,19 @@ def _ring(tmp: Path, layout: str, seconds: float, env, tuned: bool = False) -> d
                 p.wait()
 
 
-#: messages the loop process publishes per sample, each taken in the same process: the plant's
+#: messages the loop process publishes per sample (bringup --layout loop): the plant's
 #: joint_states, actuator_state, wrench and plant_truth, the intent's motion_intent, the motion
-#: node's valve_command and controller_state (bringup --layout loop)
+#: node's valve_command and controller_state. It also takes 7 in the process: joint_states and
+#: wrench twice (intent, motion), actuator_state, motion_intent and valve_command once
+#: (plant_truth and controller_state go to the monitor's process only)
 LOOP_MESSAGES_PER_SAMPLE = 7
 
 
 def transport_floor(seconds: float, repeats: int) -> dict:
     """The CPU of rclpy's transport alone at 1 kHz: a bare ring of :data:`LOOP_MESSAGES_PER_SAMPLE`
     hops, all in one process (one publish and one take per hop, no control code), ``repeats``
-    times: what the loop process would use if its nodes computed nothing."""
+    times: a lower bound of what the loop process would use if its nodes computed nothing (the
+    ring leaves out the deliveries to the monitor's process)."""
     n = LOOP_MESSAGES_PER_SAMPLE
     runs = []
     with tempfile.TemporaryDirectory() as d:
@@ -228,10 +231,14 @@ def transport_floor(seconds: float, repeats: int) -> dict:
             out = subprocess.run([sys.executable, "-m", "hydroexo_control.bench_ring", ",".join(map(str, range(n))),
                                   str(n), str(seconds)], env=env, capture_output=True, text=True,
                                  timeout=120 + seconds)
-            runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    cores = [r["cpu_cores_process0"] for r in runs if isinstance(r.get("cpu_cores_process0"), (int, float))]
-    return {"hops": n, "cpu_cores": statistics.median(cores) if cores else None,
-            "rate_hz": statistics.median(r["rate_hz"] for r in runs if r.get("rate_hz")), "runs": runs}
+            lines = out.stdout.strip().splitlines()
+            runs.append(json.loads(lines[-1]) if lines else {"error": f"no output (exit {out.returncode})"})
+
+    def median(key: str) -> float | None:
+        vals = [r[key] for r in runs if isinstance(r.get(key), (int, float))]
+        return statistics.median(vals) if vals else None
+
+    return {"hops": n, "cpu_cores": median("cpu_cores_process0"), "rate_hz": median("rate_hz"), "runs": runs}
 
 
 def ros_graph(lockstep_s: float, realtime_s: float, ring_s: float, repeats: int, layouts,

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -22,6 +23,7 @@ def validate_measurements(m: Measurements, p_max: float, t_prev: float | None = 
     valves' crack pressure, since a chamber may sit there); pressures must lie in [0, p_max] (skipped
     if not ``pressures``). With ``model`` (an ExoModel) the posture must be in the workspace: knee flexed,
     0 < q2 < π, and every cylinder on the working side of its dead point (moment arm > 0).
+    ``t_prev`` [s] is the previous sample's stamp: the stamp must not go back (None or NaN: no test).
     """
     names = ("q", "qd", "p1", "p2", "f_hm") if pressures else ("q", "qd", "f_hm")
     if _plainly_usable(m, names, p_max, t_prev, model, pressures):
@@ -44,16 +46,18 @@ def validate_measurements(m: Measurements, p_max: float, t_prev: float | None = 
         if not 0.0 < q[1] < np.pi:
             raise MeasurementError(f"posture outside the workspace: knee q2 = {q[1]:.4f} rad not in (0, π)")
         h = model.moment_arm(q)
-        if np.any(h <= 0.0):
+        if not np.all(h > 0.0):  # NaN fails too
             raise MeasurementError(f"posture outside the workspace: cylinder {int(np.argmin(h))} past its dead point "
                                    f"(q = {q.tolist()})")
 
 
-def _plainly_usable(m: Measurements, names: tuple[str, ...], p_max: float, t_prev: float | None, model,
-                    pressures: bool) -> bool:
+def _plainly_usable(m: Measurements, names: tuple[str, ...], p_max: float, t_prev: float | None,
+                    model: Any, pressures: bool) -> bool:
     """The every-sample test: True only for float64 arrays of shape (3,) that pass every check of
     :func:`validate_measurements` (anything else goes to its slow path, which names the culprit).
-    On Python floats: a tenth of the cost of the same tests through numpy on 3-vectors."""
+    ``names`` are those of :func:`validate_measurements`, in its order (q, q̇, then P1, P2 if
+    ``pressures``, then F_hm). On Python floats: a tenth of the cost of the same tests through
+    numpy on 3-vectors."""
     values: list[float] = []
     for name in names:
         a = getattr(m, name)
@@ -61,8 +65,8 @@ def _plainly_usable(m: Measurements, names: tuple[str, ...], p_max: float, t_pre
             return False
         values += a.tolist()
     t = m.t
-    if not (math.isfinite(t) and (t_prev is None or t >= t_prev) and all(map(math.isfinite, values))):
+    if not (math.isfinite(t) and (t_prev is None or not t < t_prev) and all(map(math.isfinite, values))):
         return False
     if pressures and not all(0.0 <= p <= p_max for p in values[6:12]):
         return False
-    return model is None or (0.0 < values[1] < math.pi and min(model.moment_arm(m.q).tolist()) > 0.0)
+    return model is None or (0.0 < values[1] < math.pi and all(h > 0.0 for h in model.moment_arm(m.q).tolist()))

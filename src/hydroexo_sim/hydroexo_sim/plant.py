@@ -191,11 +191,15 @@ class RuntimeParams:
 
 
 def measurement_expr(p: Any, x: Any, x_h: Any, d1: Any, noise: Any, noisy: Any) -> tuple[Any, Any, Any]:
-    """What the sensors read at state x (12) = [q, q̇, P1, P2], the one definition (the plant's
-    :meth:`~HydraulicExoPlant.measure` runs it compiled, the fused loop inlines it):
+    """What the sensors read at state x (12) = [q (rad), q̇ (rad/s), P1, P2 (Pa)], the one
+    definition (the plant's :meth:`~HydraulicExoPlant.measure` runs it compiled, the fused loop
+    inlines it). ``x_h`` is the human back-plate pose [m, m, rad], ``d1`` the interaction
+    disturbance D̃1 [N, N, N m], ``noise`` (15) what is added to [q, q̇, P1, P2, F_hm], ``noisy``
+    0 or 1. Returns
 
-    (reading (15) = [q, q̇, P1, P2, F_hm] + ``noise`` (15), the pressure sensors reading within
-    [0, p.p_sensor_max] where ``noisy``; F_hm (3) = K (x_h − x_e) + D̃1 of (1), noise-free; x_e (3)).
+    (reading (15) = [q, q̇, P1, P2, F_hm] + noise, the pressure sensors clipped to
+    [0, p.p_sensor_max] where ``noisy`` (a noise-free reading equals the state);
+    F_hm (3) = K (x_h − x_e) + D̃1 of (1), noise-free [N, N, N m]; x_e (3) [m, m, rad]).
     """
     q, qd, p1, p2 = x[0:3], x[3:6], x[6:9], x[9:12]
     x_e = eq.contact_pose(p, q)
@@ -221,13 +225,18 @@ _M_NOISY = 33 + _N_RUNTIME
 @lru_cache(maxsize=8)
 def _compiled_measurement(key: tuple) -> ca.Function:
     """:func:`measurement_expr` of one geometry, packed in and out ([reading, F_hm, x_e]), in C."""
-    fields = dict(key) | {name: np.zeros(n) if n > 1 else 0.0 for name, n in RUNTIME_PARAMS} | {
-        "load_mass": 0.0, "load_at": 0.0} | dict.fromkeys(INERTIAL_FIELDS, 1.0)  # not in the measurement
-    base = ExoParams(**{k: np.array(v) if isinstance(v, tuple) else v for k, v in fields.items()})
     packed = ca.SX.sym("in", _M_NOISY + 1)
-    reading, f_hm, x_e = measurement_expr(RuntimeParams(base, packed[_M_PARAMS]), packed[_M_X], packed[_M_XH],
+    reading, f_hm, x_e = measurement_expr(RuntimeParams(_base_params(key), packed[_M_PARAMS]), packed[_M_X], packed[_M_XH],
                                           packed[_M_D1], packed[_M_NOISE], packed[_M_NOISY])
     return compiled(ca.Function("plant_measurement", [packed], [ca.vertcat(reading, f_hm, x_e)], SX_OPTIONS))
+
+
+def _base_params(key: tuple) -> ExoParams:
+    """The ExoParams of a :func:`_step_key`: its runtime parameters zero (they are symbols in the
+    kernels, :class:`RuntimeParams`) and its inertial numbers placeholders (they enter through β)."""
+    fields = dict(key) | {name: np.zeros(n) if n > 1 else 0.0 for name, n in RUNTIME_PARAMS} | {
+        "load_mass": 0.0, "load_at": 0.0} | dict.fromkeys(INERTIAL_FIELDS, 1.0)
+    return ExoParams(**{k: np.array(v) if isinstance(v, tuple) else v for k, v in fields.items()})
 
 
 def _step_key(p: ExoParams) -> tuple:
@@ -260,9 +269,7 @@ def _compiled_step(key: tuple, substeps: int, dt: float) -> ca.Function:
 
 @lru_cache(maxsize=8)
 def _step_function_for(key: tuple, substeps: int, dt: float) -> ca.Function:
-    fields = dict(key) | {name: np.zeros(n) if n > 1 else 0.0 for name, n in RUNTIME_PARAMS} | {
-        "load_mass": 0.0, "load_at": 0.0} | dict.fromkeys(INERTIAL_FIELDS, 1.0)  # they enter through β only
-    base = ExoParams(**{k: np.array(v) if isinstance(v, tuple) else v for k, v in fields.items()})
+    base = _base_params(key)
     P = ca.SX.sym("params", _N_RUNTIME)
     p = RuntimeParams(base, P)
     x, u, w, beta = ca.SX.sym("x", 12), ca.SX.sym("u", 3), ca.SX.sym("w", 15), ca.SX.sym("beta", 7)
@@ -372,7 +379,6 @@ class HydraulicExoPlant:
         self._wrench_of, self._wrench = None, None
         self._sensors = BufferedFunction(_compiled_measurement(_step_key(model.params)))
         self._sensors.x[_M_PARAMS] = runtime_values(model.params)
-        self._sensors.x[_M_NOISY] = 0.0 if noise.is_zero else 1.0
         self.fault: PlantFault | None = None
 
     # ------------------------------------------------------------------ state
@@ -593,8 +599,10 @@ class HydraulicExoPlant:
         return Measurements(self.t, r[0:3], r[3:6], r[6:9], r[9:12], r[12:15])
 
     def _evaluate_sensors(self, tr: PlantTruth, noise: np.ndarray) -> np.ndarray:
-        """The reading (15,) at the current state with ``noise``; keeps F_hm for interaction_wrench."""
+        """The reading (15,) = [q (rad), q̇ (rad/s), P1, P2 (Pa), F_hm (N, N, N m)] at the current
+        state with ``noise`` added (:func:`measurement_expr`); keeps F_hm for interaction_wrench."""
         s = self._sensors
+        s.x[_M_NOISY] = 0.0 if self.noise.is_zero else 1.0
         s.x[_M_X] = self._x
         s.x[_M_XH] = tr.x_h
         s.x[_M_D1] = self.disturbances.d1(self.t)

@@ -36,8 +36,9 @@ from .scenario import Scenario
 
 __all__ = ["CHUNK", "FusedResult", "run_fused", "fused_period", "fused_chunk"]
 
-#: periods per compiled call: the Python cost of a call (~50 µs) spread over many periods, and a
-#: multiple of the plant's human-motion block so that x_h is computed exactly as the plant does
+#: periods per compiled call: the Python around each call (its inputs, its flags, the records:
+#: ≈ 0.3 ms besides the human motion, 2026-12-16) spread over many periods, and a multiple of the
+#: plant's human-motion block so that x_h is computed exactly as the plant does
 CHUNK = 500
 
 # the record of one period (what the runner records, plus the flags and the state after the step)

@@ -22,10 +22,12 @@ import numpy.typing as npt
 
 __all__ = ["compiled", "cache_dir", "codegen_enabled", "BufferedFunction", "NumpyFunction", "SX_OPTIONS"]
 
-#: options of every SX function that is evaluated per sample: common subexpressions (e.g. the
-#: sines of q that the mass matrix, the contact pose and the cylinder geometry each take) are
-#: computed once. Results equal to rounding: over 5 s of each of six Set1/3/4 runs, one valve
-#: command sample in 5000 of FARC+C3 moved by 2e-14 (relative); every other series bitwise equal.
+#: options of the compiled per-sample kernels (the laws, the plant step and its sensors, the fused
+#: period; not the ExoModel functions): common subexpressions (e.g. the sines of q that the mass
+#: matrix, the contact pose and the cylinder geometry each take) are computed once. Results equal
+#: to rounding: over 5 s of each of six Set1/3/4 runs, one valve command sample in 5000 of FARC+C3
+#: moved by 2e-14 (relative), every other series bitwise equal; a run near chaos can amplify such
+#: a last digit (one of 160 short campaign runs: 3.4 % in its tracking RMS).
 SX_OPTIONS = {"cse": True}
 
 _LOADED: dict[str, ca.Function] = {}
@@ -116,7 +118,7 @@ class NumpyFunction:
         self._out = [np.zeros(f.numel_out(i)) for i in range(f.n_out())]
         self._shape = [(f.size1_out(i),) if f.size2_out(i) == 1 else (f.size1_out(i), f.size2_out(i))
                        for i in range(f.n_out())]
-        self._columns = all(len(s) == 1 for s in self._shape)
+        self._all_columns = all(len(s) == 1 for s in self._shape)
         self._buf, self._eval = self.function.buffer()
         for i, a in enumerate(self._in):
             self._buf.set_arg(i, a.data)
@@ -130,6 +132,6 @@ class NumpyFunction:
             # a 1-D array is its own column-major ravel: assigned directly (the common case per sample)
             dst[:] = x if type(x) is np.ndarray and x.ndim == 1 else np.ravel(x, order="F")
         self._eval()
-        if self._columns:
+        if self._all_columns:
             return [y.copy() for y in self._out]
         return [y.reshape(s, order="F").copy() if len(s) == 2 else y.copy() for y, s in zip(self._out, self._shape)]
