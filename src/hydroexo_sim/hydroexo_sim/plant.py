@@ -24,7 +24,7 @@ import numpy as np
 from .interfaces import Measurements
 from .model import ExoModel
 from .model import equations as eq
-from .model.codegen import SX_OPTIONS, BufferedFunction, compiled
+from .model.codegen import SX_OPTIONS, BufferedFunction, compiled, flattened
 from .model.params import INERTIAL_FIELDS, ExoParams
 from .signals import Disturbance
 
@@ -263,8 +263,7 @@ def _rk4_step_function(model: ExoModel, substeps: int, dt: float) -> ca.Function
 @lru_cache(maxsize=8)
 def _compiled_step(key: tuple, substeps: int, dt: float) -> ca.Function:
     """The C-compiled step of one geometry (cached in the process, and on disk by its source)."""
-    f = _step_function_for(key, substeps, dt).expand()
-    return compiled(ca.Function(f.name(), f.sx_in(), f.call(f.sx_in()), SX_OPTIONS))
+    return compiled(flattened(_step_function_for(key, substeps, dt)))
 
 
 @lru_cache(maxsize=8)

@@ -103,8 +103,6 @@ class OutputDifferentiator(LawRunner):
         """ξ (4, 3): rows ξ1..ξ4 (a view of the law's state)."""
         return self._ev.state[self._s["xi"]].reshape(4, 3)
 
-
-
     def reset(self, q_m0: npt.ArrayLike, qd_m0: npt.ArrayLike | None = None) -> None:
         """ξ1 = q_m(0), ξ2 = q̇_m(0) (0 unless given), ξ3 = ξ4 = 0 (MODEL.md §7; a restart
         mid-motion gives the current rate, so the reference does not jump)."""

@@ -57,8 +57,6 @@ class PidController(LawRunner):
 
     integral = StateEntry("∫z2 dt [rad s].")
 
-
-
     def reset(self, meas: Measurements | None = None) -> None:
         self._ev.state[:] = 0.0
         self.saturation_count = 0

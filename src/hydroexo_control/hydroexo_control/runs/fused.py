@@ -24,7 +24,7 @@ import numpy as np
 
 from hydroexo_sim import PlantFault
 from hydroexo_sim.model import WorkspaceError
-from hydroexo_sim.model.codegen import SX_OPTIONS, compiled
+from hydroexo_sim.model.codegen import compiled, flattened
 from hydroexo_sim.model.params import ExoParams
 from hydroexo_sim.plant import HydraulicEvents, RuntimeParams, _step_key, fault_cause, measurement_expr
 
@@ -42,9 +42,9 @@ __all__ = ["CHUNK", "FusedResult", "run_fused", "fused_period", "fused_chunk"]
 CHUNK = 500
 
 # the record of one period (what the runner records, plus the flags and the state after the step)
-_RECORD = Layout((("q", 3), ("p1", 3), ("p2", 3), ("x_h", 3), ("x_e", 3), ("f", 3), ("u", 3), ("q_ref", 3), ("x_m", 3),
-           ("theta_f", 6), ("theta_q", 17), ("theta_o", 17), ("saturated", 1), ("physical", 1), ("valid", 1),
-           ("x_next", 12), ("cylinders_next", 9)))
+_RECORD = Layout((("q", 3), ("p1", 3), ("p2", 3), ("x_h", 3), ("x_e", 3), ("f", 3), ("u", 3), ("q_ref", 3),
+                  ("x_m", 3), ("theta_f", 6), ("theta_q", 17), ("theta_o", 17), ("saturated", 1), ("physical", 1),
+                  ("valid", 1), ("x_next", 12), ("cylinders_next", 9)))
 _REC, _N_RECORD = _RECORD.slices, _RECORD.size
 
 
@@ -102,10 +102,7 @@ def fused_period(plant_step: ca.Function, plant_params: ExoParams, intent: Law |
                         ca.mmax(lo_parts["saturated"]), physical, valid, x_next, cyl)
     period = ca.Function("fused_period", [S, w, c], [ca.vertcat(x_next, ev_next, si_next, sd_next, sl_next), record],
                          ["S", "w", "c"], ["S_next", "record"])
-    # one flat SX graph, common subexpressions once: a 20 s FARC+C3 run 0.36 -> 0.30 s (gcc: 4 -> 9 s, once)
-    flat = period.expand()
-    return ca.Function("fused_period", flat.sx_in(), flat.call(flat.sx_in()), ["S", "w", "c"], ["S_next", "record"],
-                       SX_OPTIONS)
+    return flattened(period)  # a 20 s FARC+C3 run 0.36 -> 0.30 s (gcc: 4 -> 9 s, once)
 
 
 @dataclass

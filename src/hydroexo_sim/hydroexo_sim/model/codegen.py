@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["compiled", "cache_dir", "codegen_enabled", "BufferedFunction", "NumpyFunction", "SX_OPTIONS"]
+__all__ = ["compiled", "cache_dir", "codegen_enabled", "BufferedFunction", "NumpyFunction", "SX_OPTIONS", "flattened"]
 
 #: options of the compiled per-sample kernels (the laws, the plant step and its sensors, the fused
 #: period; not the ExoModel functions): common subexpressions (e.g. the sines of q that the mass
@@ -29,6 +29,13 @@ __all__ = ["compiled", "cache_dir", "codegen_enabled", "BufferedFunction", "Nump
 #: moved by 2e-14 (relative), every other series bitwise equal; a run near chaos can amplify such
 #: a last digit (one of 160 short campaign runs: 3.4 % in its tracking RMS).
 SX_OPTIONS = {"cse": True}
+
+
+def flattened(f: ca.Function) -> ca.Function:
+    """``f`` (MX calling SX functions) expanded into one SX graph with :data:`SX_OPTIONS`: no
+    calls between its parts, and common subexpressions computed once across them."""
+    flat = f.expand()
+    return ca.Function(f.name(), flat.sx_in(), flat.call(flat.sx_in()), f.name_in(), f.name_out(), SX_OPTIONS)
 
 _LOADED: dict[str, ca.Function] = {}
 
